@@ -1,0 +1,3 @@
+from linestyle.cli import main
+
+main()

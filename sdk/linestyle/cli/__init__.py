@@ -1,0 +1,140 @@
+"""The ``linestyle`` command line: a thin shell over the SDK.
+
+Every module in this package that defines a module-level ``command`` (a click command or group) is a
+sub-command; adding ``linestyle foo`` means adding ``cli/foo.py``. Heavy imports stay inside the
+command functions so ``linestyle --help`` is instant. A :class:`~linestyle.errors.LineStyleError`
+is printed as one line and exits with status 2 — never a traceback.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import pkgutil
+import sys
+
+import click
+
+from ..errors import LineStyleError
+
+
+class _Group(click.Group):
+    """Discovers sub-commands and turns user errors into one line and exit status 2."""
+
+    def _discover(self) -> None:
+        if getattr(self, "_discovered", False):
+            return
+        # The package that defines this group's callback holds its sub-command modules.
+        package = sys.modules[self.callback.__module__]
+        self._discovered = True
+        for info in sorted(pkgutil.iter_modules(package.__path__), key=lambda m: m.name):
+            if info.name.startswith("_"):
+                continue
+            module = importlib.import_module(f"{package.__name__}.{info.name}")
+            cmd = getattr(module, "command", None)
+            if isinstance(cmd, click.Command):
+                self.add_command(cmd)
+
+    def list_commands(self, ctx):
+        self._discover()
+        return super().list_commands(ctx)
+
+    def get_command(self, ctx, name):
+        self._discover()
+        return super().get_command(ctx, name)
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except LineStyleError as exc:
+            click.echo(f"error: {exc}", err=True)
+            sys.exit(exc.exit_code)
+
+
+def setup_logging(quiet: bool = False, verbose: bool = False) -> None:
+    level = logging.WARNING if quiet else (logging.DEBUG if verbose else logging.INFO)
+    logging.basicConfig(level=level, format="%(levelname)s: %(message)s", force=True)
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="linestyle")
+@click.option("-q", "--quiet", is_flag=True, help="Silence messages and progress bars.")
+@click.option("-v", "--verbose", is_flag=True, help="Debug messages.")
+@click.pass_context
+def main(ctx: click.Context, quiet: bool, verbose: bool) -> None:
+    """linestyle: line-drawing animation of USD shots in your own style.
+
+    \b
+    Examples:
+      linestyle info examples/shots/cesiumman_walk_skel.usdc
+      linestyle render shot.usd -o out/ --keyframe 18=key18.png --keyframe 84=key84.png
+    """
+    ctx.ensure_object(dict)
+    ctx.obj["quiet"] = quiet
+    setup_logging(quiet, verbose)
+
+
+def quiet(ctx: click.Context | None = None) -> bool:
+    """Whether ``--quiet`` was given on the main command (progress bars check this)."""
+    ctx = ctx or click.get_current_context(silent=True)
+    while ctx is not None:
+        if ctx.obj and "quiet" in ctx.obj:
+            return bool(ctx.obj["quiet"])
+        ctx = ctx.parent
+    return False
+
+
+def progress(iterable, label: str, length: int | None = None):
+    """A click progress bar that honours ``--quiet`` (shows frames/s in its label)."""
+    if quiet():
+        return _Null(iterable)
+    return click.progressbar(iterable, label=label, length=length, show_pos=True, file=sys.stderr)
+
+
+class _Null:
+    def __init__(self, iterable):
+        self.iterable = iterable
+
+    def __enter__(self):
+        return self.iterable
+
+    def __exit__(self, *exc):
+        return False
+
+
+# Options shared by many sub-commands.
+camera_option = click.option(
+    "--camera",
+    default=None,
+    metavar="PRIM",
+    help="Camera prim path (default: the stage's camera, else automatic).",
+)
+frames_option = click.option(
+    "--frames",
+    default=None,
+    metavar="A:B",
+    help="Frame range, inclusive (default: the whole shot).",
+)
+size_option = click.option(
+    "--size", default="256", show_default=True, metavar="N|WxH", help="Output size in pixels."
+)
+renderer_option = click.option(
+    "--renderer",
+    type=click.Choice(["auto", "gl", "embree"]),
+    default="auto",
+    show_default=True,
+    help="Visibility backend: OpenGL (EGL) or embree ray casting.",
+)
+
+
+def parse_size_option(text: str) -> tuple[int, int]:
+    from ..imaging import parse_size
+
+    try:
+        return parse_size(text)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), param_hint="--size") from None
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,1 @@
+"""Helpers for tests and examples: analytic shapes and small synthetic USD stages (no test framework)."""

@@ -1,0 +1,1 @@
+"""linestyle training toolkit (PyTorch): synthetic data, networks, losses, training loop, evaluation."""
