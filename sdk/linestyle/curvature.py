@@ -1,0 +1,473 @@
+"""Principal curvatures, principal directions and curvature derivatives of triangle meshes.
+
+The estimator is Rusinkiewicz, "Estimating Curvatures and Their Derivatives on Triangle Meshes"
+(3DPVT 2004), written from the paper:
+
+1. Vertex normals (Max 1999 weights by default).
+2. Per face, the second fundamental form II = [[e, f], [f, g]] in a face frame (u_f, v_f) is the
+   least-squares solution of ``II · (e·u_f, e·v_f) = (Δn·u_f, Δn·v_f)`` over the three edges e with the
+   difference Δn of the normals at their ends (paper §3, eq. 3).
+3. Each face tensor is re-expressed in the frame of each of its vertices, after rotating the face frame
+   onto the vertex's tangent plane (the minimal rotation taking n_f to n_v), and averaged with the mixed
+   Voronoi area of that corner as weight (§3.2). The 2×2 symmetric eigenproblem is solved in closed
+   form.
+4. The same least squares on the differences of the vertex curvature tensors along the edges gives the
+   symmetric cubic C = (a, b, c, d) per face (§4), which is averaged into the vertices' principal
+   frames in the same way.
+
+Sign and order conventions (DESIGN §4): with outward normals, convex is positive; ``k1`` is the
+principal curvature of *larger magnitude* (ridges where k1 > 0, valleys where k1 < 0), ``d2 = n × d1``,
+and ``dcurv = (a, b, c, d) = (∂k1/∂d1, ∂k1/∂d2, ∂k2/∂d1, ∂k2/∂d2)``, so that for a unit tangent
+``w = u d1 + v d2``: ``C(w, w, w) = a u³ + 3 b u² v + 3 c u v² + d v³``.
+
+Everything is vectorised over faces and corners in a structure-of-arrays layout (separate x, y, z
+arrays), which is several times faster than row-wise reductions over (n, 3) arrays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from . import mesh
+
+__all__ = ["Curvature", "estimate", "of_frame"]
+
+CACHE_NAME = "linestyle.curvature"
+
+
+@dataclass(frozen=True, eq=False)
+class Curvature:
+    """Per-vertex curvature of a triangle mesh (see the module docstring for conventions).
+
+    Attributes
+    ----------
+    normals : (n, 3) float64
+        Unit vertex normals (outward for counter-clockwise faces).
+    k1, k2 : (n,) float64
+        Principal curvatures, ``|k1| >= |k2|``, convex positive. Units 1 / length.
+    d1, d2 : (n, 3) float64
+        Unit principal directions, tangent, ``d2 = normals × d1``.
+    dcurv : (n, 4) float64
+        ``(a, b, c, d) = (∂k1/∂d1, ∂k1/∂d2, ∂k2/∂d1, ∂k2/∂d2)``. Units 1 / length².
+    faces : (m, 3) int64
+        The faces the estimate was made on (shared, not copied); view-dependent quantities use them
+        to differentiate per-vertex fields.
+    corner_areas : (m, 3) float64
+        Mixed Voronoi area of every face corner (the averaging weights; 0 on degenerate faces).
+    point_areas : (n,) float64
+        Mixed Voronoi area of every vertex (0 for isolated vertices).
+    edge_length : float
+        Mean edge length of the mesh (a length scale for thresholds).
+    """
+
+    normals: np.ndarray
+    k1: np.ndarray
+    k2: np.ndarray
+    d1: np.ndarray
+    d2: np.ndarray
+    dcurv: np.ndarray
+    faces: np.ndarray
+    corner_areas: np.ndarray
+    point_areas: np.ndarray
+    edge_length: float
+
+    @property
+    def gaussian(self) -> np.ndarray:
+        """Gaussian curvature ``k1 k2``, ``(n,)``."""
+        return self.k1 * self.k2
+
+    @property
+    def mean(self) -> np.ndarray:
+        """Mean curvature ``(k1 + k2) / 2``, ``(n,)``."""
+        return 0.5 * (self.k1 + self.k2)
+
+    @property
+    def feature_size(self) -> float:
+        """A length scale of the shape's features: ``1 / P90(|k1|)``, at least one edge length.
+
+        The radius of curvature that only the sharpest 10 % of the surface (by vertex count) beats;
+        NPR thresholds on curvature (× feature_size) and on its derivatives (× feature_size²) become
+        scale-invariant with it. Isolated vertices (zero area) are ignored.
+        """
+        k = np.abs(self.k1[self.point_areas > 0])
+        if k.size == 0:
+            return float(self.edge_length) or 1.0
+        p90 = float(np.percentile(k, 90))
+        limit = max(float(self.edge_length), 1e-300)
+        return max(1.0 / p90, limit) if p90 > 0 else max(limit, 1.0 / max(float(k.max()), 1e-300))
+
+    def transformed(self, matrix: np.ndarray) -> Curvature:
+        """The curvature of the mesh moved by a similarity transform.
+
+        Parameters
+        ----------
+        matrix : (4, 4) or (3, 3) float64
+            Column-vector convention (``x' = A x + t``). ``A`` must be a rotation times a uniform scale
+            s > 0, optionally with a reflection.
+
+        Returns
+        -------
+        Curvature
+            Directions rotated; normals rotated (and flipped for a reflection, because the faces'
+            winding then points inwards); k1, k2 divided by s, dcurv by s², areas multiplied by s²
+            (with the reflection sign applied to the curvatures, as a recomputation would give).
+        """
+        a = np.asarray(matrix, dtype=np.float64)
+        if a.shape not in ((4, 4), (3, 3)):
+            raise ValueError(f"matrix must be (4, 4) or (3, 3), got {a.shape}")
+        a = a[:3, :3]
+        det = float(np.linalg.det(a))
+        if not det:
+            raise ValueError("matrix is singular; curvature can only follow a similarity transform")
+        scale = abs(det) ** (1.0 / 3.0)
+        rot = a / scale
+        if not np.allclose(rot.T @ rot, np.eye(3), atol=1e-6):
+            raise ValueError("matrix is not a rotation times a uniform scale; re-estimate instead")
+        sign = 1.0 if det > 0 else -1.0
+        rt = rot.T
+        return replace(
+            self,
+            normals=(sign * self.normals) @ rt,
+            d1=self.d1 @ rt,
+            d2=self.d2 @ rt,
+            k1=self.k1 * (sign / scale) if (sign, scale) != (1.0, 1.0) else self.k1,
+            k2=self.k2 * (sign / scale) if (sign, scale) != (1.0, 1.0) else self.k2,
+            dcurv=self.dcurv * (sign / scale**2) if (sign, scale) != (1.0, 1.0) else self.dcurv,
+            corner_areas=self.corner_areas * scale**2 if scale != 1.0 else self.corner_areas,
+            point_areas=self.point_areas * scale**2 if scale != 1.0 else self.point_areas,
+            edge_length=self.edge_length * scale,
+        )
+
+
+# --------------------------------------------------------------------------------------------------
+# Small closed-form solvers on stacks (faster than np.linalg on tiny trailing dimensions)
+# --------------------------------------------------------------------------------------------------
+
+
+def _solve_tridiagonal(diag: list, off, rhs: list) -> list:
+    """Solve symmetric tridiagonal systems with constant off-diagonal ``off`` (Thomas algorithm).
+
+    ``diag`` and ``rhs`` are lists of equal-shaped arrays (one system per element); the caller
+    guarantees positive-definite systems (degenerate ones are replaced beforehand).
+    """
+    size = len(diag)
+    c = [None] * size
+    d = [None] * size
+    inv = 1.0 / diag[0]
+    c[0] = off * inv
+    d[0] = rhs[0] * inv
+    for i in range(1, size):
+        inv = 1.0 / (diag[i] - off * c[i - 1])
+        if i < size - 1:
+            c[i] = off * inv
+        d[i] = (rhs[i] - off * d[i - 1]) * inv
+    x = [None] * size
+    x[-1] = d[-1]
+    for i in range(size - 2, -1, -1):
+        x[i] = d[i] - c[i] * x[i + 1]
+    return x
+
+
+# --------------------------------------------------------------------------------------------------
+# The estimator
+# --------------------------------------------------------------------------------------------------
+
+
+def _next(a: np.ndarray, shift: int) -> np.ndarray:
+    """Corner k+shift of each (3, m) corner array, indexed by k."""
+    return a[[(k + shift) % 3 for k in range(3)]]
+
+
+def estimate(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    *,
+    normal_weighting: str = "max",
+) -> Curvature:
+    """Estimate curvatures and their derivatives at the vertices of a triangle mesh.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64
+    faces : (m, 3) int
+        Counter-clockwise seen from outside (outward normals, convex positive).
+    normal_weighting : {"max", "angle", "area"}
+        How vertex normals average face normals (:func:`linestyle.mesh.vertex_normals`).
+
+    Returns
+    -------
+    Curvature
+
+    Notes
+    -----
+    Robust input handling: degenerate (zero-area or collinear) faces get zero weight; boundary
+    vertices use the faces they have; vertices without a usable face get the normal (0, 0, 1), zero
+    curvature and zero derivatives. Output is always finite for finite input.
+    """
+    vertices, faces = mesh._check(vertices, faces)
+    n = len(vertices)
+    m = len(faces)
+    if m == 0:
+        return _empty(n, faces)
+    ft = np.ascontiguousarray(faces.T)  # (3, m) corner-major
+    index = ft.ravel()
+
+    def scatter(values: np.ndarray) -> np.ndarray:
+        return np.bincount(index, weights=values.ravel(), minlength=n)
+
+    def gather(per_vertex: np.ndarray) -> np.ndarray:
+        return per_vertex[ft]
+
+    # -- per-corner positions and per-face edges (edge k opposite corner k) --
+    px, py, pz = (gather(np.ascontiguousarray(vertices[:, c])) for c in range(3))
+    ex, ey, ez = (_next(p, 2) - _next(p, 1) for p in (px, py, pz))
+    # face normal from edges 1 and 2 (length 2A)
+    fx = ey[1] * ez[2] - ez[1] * ey[2]
+    fy = ez[1] * ex[2] - ex[1] * ez[2]
+    fz = ex[1] * ey[2] - ey[1] * ex[2]
+    twice_area = np.sqrt(fx * fx + fy * fy + fz * fz)
+    l2 = ex * ex + ey * ey + ez * ez  # (3, m)
+    l2_sum = l2[0] + l2[1] + l2[2]
+    # usable: area not negligible against the edge lengths (rejects zero-area and needle slivers
+    # whose normal is pure round-off)
+    valid = twice_area > 1e-12 * l2_sum
+    safe_area = np.where(valid, twice_area, 1.0)
+    inv_area = np.where(valid, 1.0 / safe_area, 0.0)
+    nfx, nfy, nfz = fx * inv_area, fy * inv_area, fz * inv_area
+
+    # -- corner weights (mixed Voronoi areas) --
+    wc = np.stack(mesh._mixed_corner_areas_soa(_rows(ex, ey, ez), np.where(valid, twice_area, 0.0)))
+    wc *= valid
+    wsum = scatter(wc)
+    has_weight = wsum > 0
+    inv_wsum = np.where(has_weight, 1.0 / np.where(has_weight, wsum, 1.0), 0.0)
+    edge_length = float(np.sqrt(l2).mean())
+
+    # -- vertex normals --
+    if normal_weighting == "max":
+        den = _next(l2, 1) * _next(l2, 2)
+        wn = np.where(den > 0, 1.0 / np.where(den > 0, den, 1.0), 0.0) * valid
+    elif normal_weighting == "area":
+        wn = np.broadcast_to(valid.astype(np.float64), (3, m))
+    elif normal_weighting == "angle":
+        dots = -(
+            _next(ex, 2) * _next(ex, 1) + _next(ey, 2) * _next(ey, 1) + _next(ez, 2) * _next(ez, 1)
+        )
+        wn = np.arctan2(twice_area, dots) * inv_area
+    else:
+        raise ValueError(
+            f"unknown normal weighting {normal_weighting!r}; use 'max', 'angle', 'area'"
+        )
+    nx, ny, nz = scatter(wn * fx), scatter(wn * fy), scatter(wn * fz)
+    length = np.sqrt(nx * nx + ny * ny + nz * nz)
+    lonely = ~(length > 1e-300)
+    inv_len = 1.0 / np.where(lonely, 1.0, length)
+    nx, ny, nz = nx * inv_len, ny * inv_len, nz * inv_len
+    nz[lonely] = 1.0
+
+    # -- vertex tangent frames (u_v, w_v), u_v × w_v = n --
+    ux, uy, uz, wx, wy, wz = _tangent_frame(nx, ny, nz)
+
+    # -- face frames: u_f along edge 0 (edge 0 is never the zero vector on a valid face) --
+    inv_l0 = np.where(valid, 1.0 / np.sqrt(np.where(valid, l2[0], 1.0)), 0.0)
+    ufx, ufy, ufz = ex[0] * inv_l0, ey[0] * inv_l0, ez[0] * inv_l0
+    vfx = nfy * ufz - nfz * ufy
+    vfy = nfz * ufx - nfx * ufz
+    vfz = nfx * ufy - nfy * ufx
+
+    # edge coordinates in the face frame, (3, m)
+    eu = ex * ufx + ey * ufy + ez * ufz
+    ev = ex * vfx + ey * vfy + ez * vfz
+    p = (eu * eu).sum(0)
+    q = (eu * ev).sum(0)
+    r = (ev * ev).sum(0)
+    # degenerate faces: replace by an identity system (their weight is 0 anyway)
+    p = np.where(valid, p, 1.0)
+    r = np.where(valid, r, 1.0)
+    q = np.where(valid, q, 0.0)
+    s = p + r
+
+    # -- per-face second fundamental form from normal differences (paper eq. 3) --
+    cnx, cny, cnz = gather(nx), gather(ny), gather(nz)
+    dnx, dny, dnz = (_next(c, 2) - _next(c, 1) for c in (cnx, cny, cnz))
+    dnu = dnx * ufx + dny * ufy + dnz * ufz
+    dnv = dnx * vfx + dny * vfy + dnz * vfz
+    rhs = [(eu * dnu).sum(0), (ev * dnu + eu * dnv).sum(0), (ev * dnv).sum(0)]
+    rhs = [np.where(valid, b, 0.0) for b in rhs]
+    fe, ff, fg = _solve_tridiagonal([p, s, r], q, rhs)
+
+    # -- rotate each face frame onto each corner's vertex tangent plane --
+    # For x tangent at the vertex, the minimal rotation taking n_v to n_f maps x to
+    # x - (x·n_f)/(1 + n_v·n_f) (n_v + n_f); its coordinates in (u_f, v_f) are
+    # M[x, y] = x·y - (x·n_f)(n_v·y)/(1 + n_v·n_f).
+    cux, cuy, cuz = gather(ux), gather(uy), gather(uz)
+    cwx, cwy, cwz = gather(wx), gather(wy), gather(wz)
+    cos_nf = cnx * nfx + cny * nfy + cnz * nfz
+    inv_1c = 1.0 / np.maximum(1.0 + cos_nf, 1e-12)
+    nu = (cnx * ufx + cny * ufy + cnz * ufz) * inv_1c
+    nv = (cnx * vfx + cny * vfy + cnz * vfz) * inv_1c
+    un = cux * nfx + cuy * nfy + cuz * nfz
+    wn_ = cwx * nfx + cwy * nfy + cwz * nfz
+    m11 = cux * ufx + cuy * ufy + cuz * ufz - un * nu
+    m12 = cux * vfx + cuy * vfy + cuz * vfz - un * nv
+    m21 = cwx * ufx + cwy * ufy + cwz * ufz - wn_ * nu
+    m22 = cwx * vfx + cwy * vfy + cwz * vfz - wn_ * nv
+
+    # II in the vertex frame: M II_f M^T, weighted
+    fe_w, ff_w, fg_w = fe * wc, ff * wc, fg * wc  # (3, m) by broadcasting
+    t11 = m11 * fe_w + m12 * ff_w
+    t12 = m11 * ff_w + m12 * fg_w
+    t21 = m21 * fe_w + m22 * ff_w
+    t22 = m21 * ff_w + m22 * fg_w
+    ve = scatter(t11 * m11 + t12 * m12) * inv_wsum
+    vf = scatter(t11 * m21 + t12 * m22) * inv_wsum
+    vg = scatter(t21 * m21 + t22 * m22) * inv_wsum
+
+    # -- closed-form 2x2 symmetric eigen decomposition --
+    half_sum = 0.5 * (ve + vg)
+    half_diff = 0.5 * (ve - vg)
+    disc = np.sqrt(half_diff * half_diff + vf * vf)
+    tiny = disc <= 1e-300
+    inv_disc = 1.0 / np.where(tiny, 1.0, disc)
+    cos2 = np.where(tiny, 1.0, half_diff * inv_disc)
+    sin2 = np.where(tiny, 0.0, vf * inv_disc)
+    cphi = np.sqrt(np.maximum(0.5 * (1.0 + cos2), 0.0))
+    sphi = np.copysign(np.sqrt(np.maximum(0.5 * (1.0 - cos2), 0.0)), sin2)
+    lam_hi = half_sum + disc
+    lam_lo = half_sum - disc
+    swap = np.abs(lam_lo) > np.abs(lam_hi)
+    k1 = np.where(swap, lam_lo, lam_hi)
+    k2 = np.where(swap, lam_hi, lam_lo)
+    # d1 = c1 u + s1 w; the eigenvector of lam_lo is the one of lam_hi turned by +90°
+    c1 = np.where(swap, -sphi, cphi)
+    s1 = np.where(swap, cphi, sphi)
+    d1 = np.stack([c1 * ux + s1 * wx, c1 * uy + s1 * wy, c1 * uz + s1 * wz], axis=1)
+    d2 = np.stack([c1 * wx - s1 * ux, c1 * wy - s1 * uy, c1 * wz - s1 * uz], axis=1)
+
+    # -- derivatives: vertex tensors in face frames, then least squares on their differences --
+    cc1, cs1 = gather(c1), gather(s1)
+    a11 = cc1 * m11 + cs1 * m21  # coordinates of the rotated d1 in (u_f, v_f)
+    a12 = cc1 * m12 + cs1 * m22
+    a21 = cc1 * m21 - cs1 * m11  # rotated d2 = -s1 u + c1 w
+    a22 = cc1 * m22 - cs1 * m12
+    ck1, ck2 = gather(k1), gather(k2)
+    te = ck1 * a11 * a11 + ck2 * a21 * a21
+    tf = ck1 * a11 * a12 + ck2 * a21 * a22
+    tg = ck1 * a12 * a12 + ck2 * a22 * a22
+    de, df, dg = (_next(t, 2) - _next(t, 1) for t in (te, tf, tg))
+    rhs = [
+        (eu * de).sum(0),
+        (ev * de + eu * df).sum(0),
+        (ev * df + eu * dg).sum(0),
+        (ev * dg).sum(0),
+    ]
+    rhs = [np.where(valid, b, 0.0) for b in rhs]
+    ca, cb, cc, cd = _solve_tridiagonal([p, s, s, r], q, rhs)
+    # weighted cubic coefficients (broadcast face -> corners)
+    ca, cb, cc, cd = ca * wc, cb * wc, cc * wc, cd * wc
+    x1, x2, y1, y2 = a11, a12, a21, a22
+    x1x1, x1x2, x2x2 = x1 * x1, x1 * x2, x2 * x2
+    y1y1, y1y2, y2y2 = y1 * y1, y1 * y2, y2 * y2
+    # C(x,x,x), C(x,x,y), C(x,y,y), C(y,y,y) of the symmetric cubic (a, b, c, d)
+    da = ca * x1x1 * x1 + 3 * cb * x1x1 * x2 + 3 * cc * x1 * x2x2 + cd * x2x2 * x2
+    db = (
+        ca * x1x1 * y1
+        + cb * (x1x1 * y2 + 2 * x1x2 * y1)
+        + cc * (x2x2 * y1 + 2 * x1x2 * y2)
+        + cd * x2x2 * y2
+    )
+    dc = (
+        ca * x1 * y1y1
+        + cb * (y1y1 * x2 + 2 * y1y2 * x1)
+        + cc * (y2y2 * x1 + 2 * y1y2 * x2)
+        + cd * x2 * y2y2
+    )
+    dd = ca * y1y1 * y1 + 3 * cb * y1y1 * y2 + 3 * cc * y1 * y2y2 + cd * y2y2 * y2
+    dcurv = np.stack([scatter(da), scatter(db), scatter(dc), scatter(dd)], axis=1)
+    dcurv *= inv_wsum[:, None]
+
+    return Curvature(
+        normals=np.stack([nx, ny, nz], axis=1),
+        k1=k1,
+        k2=k2,
+        d1=d1,
+        d2=d2,
+        dcurv=dcurv,
+        faces=faces,
+        corner_areas=np.ascontiguousarray(wc.T),
+        point_areas=wsum,
+        edge_length=edge_length,
+    )
+
+
+def _rows(ex, ey, ez):
+    """Edge vectors of corners as a list of three SoA triples (the layout of the mesh helpers)."""
+    return [(ex[k], ey[k], ez[k]) for k in range(3)]
+
+
+def _tangent_frame(nx, ny, nz):
+    """SoA version of :func:`linestyle.mesh.tangent_basis`: u, w with u × w = n."""
+    use_y = np.abs(nx) > 0.9
+    # w = n × helper, helper = e_x (or e_y where n is close to e_x)
+    wx = np.where(use_y, -nz, 0.0)
+    wy = np.where(use_y, 0.0, nz)
+    wz = np.where(use_y, nx, -ny)
+    inv = 1.0 / np.sqrt(wx * wx + wy * wy + wz * wz)
+    wx, wy, wz = wx * inv, wy * inv, wz * inv
+    ux = wy * nz - wz * ny
+    uy = wz * nx - wx * nz
+    uz = wx * ny - wy * nx
+    return ux, uy, uz, wx, wy, wz
+
+
+def _empty(n: int, faces: np.ndarray) -> Curvature:
+    normals = np.zeros((n, 3))
+    normals[:, 2] = 1.0
+    d1 = np.zeros((n, 3))
+    d1[:, 0] = 1.0
+    d2 = np.zeros((n, 3))
+    d2[:, 1] = 1.0
+    return Curvature(
+        normals=normals,
+        k1=np.zeros(n),
+        k2=np.zeros(n),
+        d1=d1,
+        d2=d2,
+        dcurv=np.zeros((n, 4)),
+        faces=faces,
+        corner_areas=np.zeros((0, 3)),
+        point_areas=np.zeros(n),
+        edge_length=0.0,
+    )
+
+
+def of_frame(frame, cache: dict | None = None, **options) -> Curvature:
+    """Curvature of a :class:`linestyle.stage.Frame`, reusing rest-pose results for rigid motion.
+
+    When ``frame.rigid`` is set (turntables, xform-only animation), the curvature is estimated once
+    on ``frame.rigid.rest_vertices`` — stored in ``cache`` under
+    ``("linestyle.curvature", frame.rigid.key, options)`` — and only transformed with
+    ``frame.rigid.matrix``; otherwise it is estimated on ``frame.vertices``.
+
+    Parameters
+    ----------
+    frame : Frame
+        Anything with ``vertices``, ``faces`` and ``rigid`` (None or with ``key``,
+        ``rest_vertices``, ``matrix``).
+    cache : dict, optional
+        A per-sequence dict (e.g. ``seq.cache``) to keep rest-pose results in.
+    **options
+        Passed to :func:`estimate`.
+    """
+    rigid = getattr(frame, "rigid", None)
+    if rigid is None:
+        return estimate(frame.vertices, frame.faces, **options)
+    key = (CACHE_NAME, rigid.key, tuple(sorted(options.items())))
+    rest = cache.get(key) if cache is not None else None
+    if rest is None:
+        rest = estimate(rigid.rest_vertices, frame.faces, **options)
+        if cache is not None:
+            cache[key] = rest
+    return rest.transformed(rigid.matrix)

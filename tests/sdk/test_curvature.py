@@ -1,0 +1,240 @@
+"""Curvature and curvature-derivative estimation (linestyle.curvature) against closed forms."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from linestyle import curvature
+from linestyle.testing import shapes
+
+R, r = 1.0, 0.3
+
+
+def rotation(axis, angle) -> np.ndarray:
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+
+
+def motion(rot, t) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3] = rot
+    m[:3, 3] = t
+    return m
+
+
+@pytest.fixture(scope="module", params=["regular", "jittered", "regular-alt", "jittered-alt"])
+def torus_case(request):
+    jitter = 0.1 if request.param.startswith("jittered") else 0.0
+    diagonal = "alternate" if request.param.endswith("alt") else "same"
+    s = shapes.torus(R, r, 200, 100, jitter=jitter, seed=3, diagonal=diagonal)
+    est = curvature.estimate(s.vertices, s.faces)
+    ref = shapes.torus_curvature(s.params["theta"], s.params["phi"], R, r)
+    return request.param, s, est, ref
+
+
+def test_torus_principal_curvatures(torus_case):
+    _, _, est, ref = torus_case
+    assert np.median(np.abs(est.k1 - ref["k1"]) / np.abs(ref["k1"])) <= 0.02
+    assert np.median(np.abs(est.k2 - ref["k2"])) / np.abs(ref["k2"]).max() <= 0.02
+    assert (np.abs(est.k1) >= np.abs(est.k2)).all()
+
+
+def test_torus_normals_and_directions(torus_case):
+    _, _, est, ref = torus_case
+    assert np.sum(est.normals * ref["normal"], axis=1).min() > np.cos(np.radians(1))
+    # d1 along the meridian (up to sign), d2 = n × d1, unit and tangent
+    assert np.median(np.abs(np.sum(est.d1 * ref["d1"], axis=1))) > 0.999
+    np.testing.assert_allclose(np.cross(est.normals, est.d1), est.d2, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(est.d1, axis=1), 1, atol=1e-9)
+    np.testing.assert_allclose(np.sum(est.d1 * est.normals, axis=1), 0, atol=1e-9)
+
+
+def test_torus_curvature_derivatives(torus_case):
+    name, _, est, ref = torus_case
+    c_ref = ref["c"]
+    big = np.abs(c_ref) >= 0.25 * np.abs(c_ref).max()
+    # c = ∂k2/∂d1 changes sign with d1: compare in the estimate's own orientation of d1
+    sign = np.sign(np.sum(est.d1 * ref["d1"], axis=1))
+    c_est = est.dcurv[:, 2] * sign
+    assert np.median(np.abs(c_est[big] - c_ref[big]) / np.abs(c_ref[big])) <= 0.10
+    max_c = np.abs(c_ref).max()
+    for i, label in ((0, "a"), (1, "b"), (3, "d")):
+        assert np.median(np.abs(est.dcurv[:, i])) <= 0.3 * max_c, label
+    if name.startswith("regular"):
+        assert np.median(np.abs(est.dcurv[:, [0, 1, 3]])) <= 0.01 * max_c
+
+
+@pytest.mark.parametrize("make", [shapes.icosphere, shapes.uv_sphere])
+def test_sphere_is_umbilic_with_zero_derivatives(make):
+    rho = 2.5
+    s = make(radius=rho)
+    est = curvature.estimate(s.vertices, s.faces)
+    np.testing.assert_allclose(est.k1, 1 / rho, rtol=2e-3)
+    np.testing.assert_allclose(est.k2, 1 / rho, rtol=2e-3)
+    assert np.abs(est.dcurv).max() <= 1e-2 / rho**2
+    np.testing.assert_allclose(est.normals, s.vertices / rho, atol=1e-3)
+    np.testing.assert_allclose(est.point_areas.sum(), 4 * np.pi * rho**2, rtol=5e-3)
+    assert est.feature_size == pytest.approx(rho, rel=5e-3)
+
+
+def test_inward_normals_flip_signs():
+    s = shapes.icosphere(radius=1.0, subdivisions=3)
+    est = curvature.estimate(s.vertices, s.faces[:, ::-1])
+    np.testing.assert_allclose(est.k1, -1.0, rtol=1e-3)
+    np.testing.assert_allclose(est.normals, -s.vertices, atol=1e-3)
+
+
+def test_saddle_signs_on_the_inner_torus():
+    s = shapes.torus(R, r, 100, 50)
+    est = curvature.estimate(s.vertices, s.faces)
+    inner = np.cos(s.params["theta"]) < -0.5
+    assert (est.k1[inner] > 0).all() and (est.k2[inner] < 0).all()
+    assert (est.gaussian[inner] < 0).all()
+    np.testing.assert_allclose(est.mean, 0.5 * (est.k1 + est.k2))
+
+
+def test_open_patch_boundary_is_finite_and_interior_correct():
+    s = shapes.torus(R, r, 200, 100)
+    keep = (np.cos(s.params["phi"]) > 0)[s.faces].all(axis=1)  # half a torus: open mesh
+    est = curvature.estimate(s.vertices, s.faces[keep])
+    for field in (est.k1, est.k2, est.d1, est.d2, est.dcurv, est.normals):
+        assert np.isfinite(field).all()
+    interior = np.cos(s.params["phi"]) > 0.2
+    ref = shapes.torus_curvature(s.params["theta"], s.params["phi"], R, r)
+    assert np.median(np.abs(est.k1[interior] - ref["k1"][interior])) < 0.01 / r
+
+
+def test_degenerate_input_gives_finite_output():
+    s = shapes.icosphere(subdivisions=2)
+    v = np.concatenate([s.vertices, [[9.0, 9.0, 9.0]], s.vertices[:1] + 1e-9])  # isolated, near-dup
+    n = len(s.vertices)
+    bad = np.array(
+        [
+            [0, 0, 1],  # repeated index
+            [0, 1, n + 1],  # needle sliver through a near-duplicate
+            [2, 3, 2],
+            [4, 5, 6],  # valid but folded: duplicates an existing region with inverted winding
+        ]
+    )
+    faces = np.concatenate([s.faces, bad, bad[3:, ::-1]])
+    est = curvature.estimate(v, faces)
+    for field in (est.k1, est.k2, est.d1, est.d2, est.dcurv, est.normals, est.point_areas):
+        assert np.isfinite(field).all()
+    np.testing.assert_allclose(est.normals[n], [0, 0, 1])
+    assert est.k1[n] == 0 and est.k2[n] == 0 and not est.dcurv[n].any()
+    touched = np.unique(faces[len(s.faces) :])
+    ring = np.unique(s.faces[np.isin(s.faces, touched).any(axis=1)])  # their normals changed
+    far = np.setdiff1d(np.arange(n), ring)
+    assert len(far) > n // 2
+    np.testing.assert_allclose(est.k1[far], 1.0, rtol=0.05)
+
+
+def test_collinear_and_empty_meshes():
+    v = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0]], dtype=float)
+    est = curvature.estimate(v, np.array([[0, 1, 2]]))
+    assert np.isfinite(est.dcurv).all() and not est.k1.any()
+    est = curvature.estimate(v, np.zeros((0, 3), dtype=np.int64))
+    assert est.k1.shape == (3,) and np.isfinite(est.normals).all()
+    with pytest.raises(ValueError, match="weighting"):
+        curvature.estimate(v, np.array([[0, 1, 2]]), normal_weighting="cotan")
+
+
+def test_normal_weightings_all_work():
+    s = shapes.torus(R, r, 100, 50, jitter=0.1)
+    ref = shapes.torus_curvature(s.params["theta"], s.params["phi"], R, r)
+    for weighting in ("max", "angle", "area"):
+        est = curvature.estimate(s.vertices, s.faces, normal_weighting=weighting)
+        assert np.median(np.abs(est.k1 - ref["k1"])) * r < 0.05, weighting
+
+
+def assert_same_curvature(a, b, rtol=1e-7):
+    """Equal up to the arbitrary sign of d1 (which flips d2 and every entry of dcurv)."""
+    atol = 1e-9 * np.abs(a.k1).max()
+    np.testing.assert_allclose(a.normals, b.normals, atol=1e-9)
+    np.testing.assert_allclose(a.k1, b.k1, rtol=rtol, atol=atol)
+    np.testing.assert_allclose(a.k2, b.k2, rtol=rtol, atol=atol)
+    sign = np.sign(np.sum(a.d1 * b.d1, axis=1))
+    umbilic = np.abs(a.k1 - a.k2) < 1e-6 * np.abs(a.k1).max()
+    ok = ~umbilic
+    np.testing.assert_allclose(a.d1[ok], b.d1[ok] * sign[ok, None], atol=1e-6)
+    np.testing.assert_allclose(a.d2[ok], b.d2[ok] * sign[ok, None], atol=1e-6)
+    dscale = np.abs(a.dcurv).max()
+    np.testing.assert_allclose(
+        a.dcurv[ok], b.dcurv[ok] * sign[ok, None], atol=1e-6 * dscale + 1e-12
+    )
+    np.testing.assert_allclose(a.point_areas, b.point_areas, rtol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def jittered_small():
+    return shapes.torus(R, r, 80, 40, jitter=0.1, seed=5)
+
+
+def test_transformed_equals_recomputation_for_a_rigid_motion(jittered_small):
+    s = jittered_small
+    m = motion(rotation([1, 2, 3], 0.7), [0.3, -2.0, 5.0])
+    moved = s.vertices @ m[:3, :3].T + m[:3, 3]
+    rest = curvature.estimate(s.vertices, s.faces)
+    assert_same_curvature(rest.transformed(m), curvature.estimate(moved, s.faces))
+
+
+def test_transformed_handles_uniform_scale_and_reflection(jittered_small):
+    s = jittered_small
+    rest = curvature.estimate(s.vertices, s.faces)
+    a = 2.5 * rotation([0, 1, 1], -1.1)
+    assert_same_curvature(rest.transformed(a), curvature.estimate(s.vertices @ a.T, s.faces))
+    mirror = np.diag([1.0, -1.0, 1.0])
+    assert_same_curvature(
+        rest.transformed(mirror), curvature.estimate(s.vertices @ mirror.T, s.faces)
+    )
+    with pytest.raises(ValueError, match="uniform scale"):
+        rest.transformed(np.diag([1.0, 2.0, 1.0]))
+
+
+def test_of_frame_reuses_the_rest_pose(jittered_small):
+    s = jittered_small
+    cache: dict = {}
+    calls = []
+    original = curvature.estimate
+
+    def counting(*args, **kwargs):
+        calls.append(1)
+        return original(*args, **kwargs)
+
+    frames = []
+    for k, angle in enumerate((0.0, 0.5, 2.0)):
+        m = motion(rotation([0, 1, 0], angle), [k, 0, 0])
+        frames.append(
+            SimpleNamespace(
+                vertices=s.vertices @ m[:3, :3].T + m[:3, 3],
+                faces=s.faces,
+                rigid=SimpleNamespace(key=("torus", 0.0), rest_vertices=s.vertices, matrix=m),
+            )
+        )
+    curvature.estimate = counting
+    try:
+        results = [curvature.of_frame(f, cache) for f in frames]
+    finally:
+        curvature.estimate = original
+    assert len(calls) == 1 and len(cache) == 1
+    assert next(iter(cache))[0] == "linestyle.curvature"
+    for f, got in zip(frames, results):
+        assert_same_curvature(got, curvature.estimate(f.vertices, f.faces))
+    deforming = SimpleNamespace(vertices=s.vertices * 1.1, faces=s.faces, rigid=None)
+    assert_same_curvature(
+        curvature.of_frame(deforming, cache), curvature.estimate(deforming.vertices, s.faces)
+    )
+
+
+def test_of_frame_on_a_turntable_stage():
+    import linestyle as ls
+
+    seq = ls.open_stage("tests/data/bunny_turntable.usdc")
+    frame = seq.frame(seq.time_codes[7])
+    assert frame.rigid is not None
+    reused = curvature.of_frame(frame, seq.cache)
+    direct = curvature.estimate(frame.vertices, frame.faces)
+    assert_same_curvature(reused, direct, rtol=1e-6)
