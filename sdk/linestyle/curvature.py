@@ -59,7 +59,12 @@ class Curvature:
     point_areas : (n,) float64
         Mixed Voronoi area of every vertex (0 for isolated vertices).
     edge_length : float
-        Mean edge length of the mesh (a length scale for thresholds).
+        Mean edge length of the mesh (the sampling scale).
+    feature_size : float
+        A typical radius of curvature of the shape, ``1 / median |k1|`` over vertices with area,
+        clipped to [edge_length, bounding-box diagonal]: ρ for a sphere of radius ρ, r for a torus
+        tube of radius r. Curvature thresholds × feature_size and derivative thresholds ×
+        feature_size² become scale-invariant (the role rtsc's feature size plays in NPR line tests).
     """
 
     normals: np.ndarray
@@ -72,6 +77,7 @@ class Curvature:
     corner_areas: np.ndarray
     point_areas: np.ndarray
     edge_length: float
+    feature_size: float
 
     @property
     def gaussian(self) -> np.ndarray:
@@ -82,21 +88,6 @@ class Curvature:
     def mean(self) -> np.ndarray:
         """Mean curvature ``(k1 + k2) / 2``, ``(n,)``."""
         return 0.5 * (self.k1 + self.k2)
-
-    @property
-    def feature_size(self) -> float:
-        """A length scale of the shape's features: ``1 / P90(|k1|)``, at least one edge length.
-
-        The radius of curvature that only the sharpest 10 % of the surface (by vertex count) beats;
-        NPR thresholds on curvature (× feature_size) and on its derivatives (× feature_size²) become
-        scale-invariant with it. Isolated vertices (zero area) are ignored.
-        """
-        k = np.abs(self.k1[self.point_areas > 0])
-        if k.size == 0:
-            return float(self.edge_length) or 1.0
-        p90 = float(np.percentile(k, 90))
-        limit = max(float(self.edge_length), 1e-300)
-        return max(1.0 / p90, limit) if p90 > 0 else max(limit, 1.0 / max(float(k.max()), 1e-300))
 
     def transformed(self, matrix: np.ndarray) -> Curvature:
         """The curvature of the mesh moved by a similarity transform.
@@ -138,6 +129,7 @@ class Curvature:
             corner_areas=self.corner_areas * scale**2 if scale != 1.0 else self.corner_areas,
             point_areas=self.point_areas * scale**2 if scale != 1.0 else self.point_areas,
             edge_length=self.edge_length * scale,
+            feature_size=self.feature_size * scale,
         )
 
 
@@ -399,7 +391,20 @@ def estimate(
         corner_areas=np.ascontiguousarray(wc.T),
         point_areas=wsum,
         edge_length=edge_length,
+        feature_size=_feature_size(k1, wsum, vertices, edge_length),
     )
+
+
+def _feature_size(k1, point_areas, vertices, edge_length) -> float:
+    used = point_areas > 0
+    if not used.any():
+        return float(edge_length)
+    p = vertices[used]
+    diag = float(np.linalg.norm(p.max(axis=0) - p.min(axis=0)))
+    k = np.abs(k1[used])
+    typical = float(np.median(k)) if k.size else 0.0
+    size = 1.0 / typical if typical > 0 else diag
+    return float(min(max(size, edge_length), max(diag, edge_length)))
 
 
 def _rows(ex, ey, ez):
@@ -440,6 +445,7 @@ def _empty(n: int, faces: np.ndarray) -> Curvature:
         corner_areas=np.zeros((0, 3)),
         point_areas=np.zeros(n),
         edge_length=0.0,
+        feature_size=0.0,
     )
 
 

@@ -80,6 +80,13 @@ def test_sphere_is_umbilic_with_zero_derivatives(make):
     assert est.feature_size == pytest.approx(rho, rel=5e-3)
 
 
+def test_feature_size_and_edge_length_of_the_torus(torus_case):
+    _, s, est, _ = torus_case
+    assert est.feature_size == pytest.approx(r, rel=0.02)  # the tube radius
+    lengths = np.linalg.norm(s.vertices[s.faces] - s.vertices[np.roll(s.faces, 1, axis=1)], axis=2)
+    assert est.edge_length == pytest.approx(lengths.mean())
+
+
 def test_inward_normals_flip_signs():
     s = shapes.icosphere(radius=1.0, subdivisions=3)
     est = curvature.estimate(s.vertices, s.faces[:, ::-1])
@@ -166,6 +173,8 @@ def assert_same_curvature(a, b, rtol=1e-7):
         a.dcurv[ok], b.dcurv[ok] * sign[ok, None], atol=1e-6 * dscale + 1e-12
     )
     np.testing.assert_allclose(a.point_areas, b.point_areas, rtol=1e-9)
+    assert a.feature_size == pytest.approx(b.feature_size, rel=1e-6)
+    assert a.edge_length == pytest.approx(b.edge_length, rel=1e-9)
 
 
 @pytest.fixture(scope="module")
