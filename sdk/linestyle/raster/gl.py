@@ -1,0 +1,310 @@
+"""OpenGL face-id backend: an EGL (or OSMesa) context from pyrender's platform layer and a raw,
+single-sample framebuffer.
+
+pyrender's own renderer always draws into a 4× multisampled framebuffer and resolves it, which blends
+the colours of neighbouring faces on every edge pixel — a face id read back from it is wrong on edges
+(a probe saw 29 % wrong ids at 512²). So only pyrender's context creation is used here; the draw is
+our own: one indexed triangle list, a fragment shader that writes ``gl_PrimitiveID`` into a 32-bit
+integer colour buffer, a 32-bit float depth buffer, no multisampling, no face culling (open meshes
+show their inside).
+
+The context, program and buffers are created once per backend and reused across frames: the index
+buffer is re-uploaded only when the topology changes, the vertex buffer only when the vertices do
+(a rigidly moving frame uploads its rest pose once and then only changes the model matrix).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+
+import numpy as np
+
+from ..errors import LineStyleError
+
+# PyOpenGL picks its platform when it is first imported: headless machines need EGL.
+if (
+    "OpenGL" not in sys.modules
+    and not os.environ.get("DISPLAY")
+    and "PYOPENGL_PLATFORM" not in os.environ
+    and sys.platform != "darwin"
+):
+    os.environ["PYOPENGL_PLATFORM"] = "egl"
+
+__all__ = ["GLBackend", "GLUnavailable"]
+
+_VERTEX_SHADER = """
+#version 410 core
+layout(location = 0) in vec3 position;
+uniform mat4 mvp;
+void main() { gl_Position = mvp * vec4(position, 1.0); }
+"""
+
+_FRAGMENT_SHADER = """
+#version 410 core
+layout(location = 0) out int face_id;
+void main() { face_id = gl_PrimitiveID; }
+"""
+
+
+class GLUnavailable(LineStyleError):
+    """No usable OpenGL context (no EGL/OSMesa, no driver, or a failed shader)."""
+
+
+def _make_platform(width: int, height: int):
+    platform_name = os.environ.get("PYOPENGL_PLATFORM", "")
+    try:
+        if platform_name == "osmesa":
+            from pyrender.platforms.osmesa import OSMesaPlatform
+
+            platform = OSMesaPlatform(width, height)
+        elif platform_name == "egl":
+            platform = _egl_platform_class()(width, height)
+        else:
+            raise GLUnavailable(
+                f"PyOpenGL platform is {platform_name or 'the window system'!r}; the face-id "
+                "renderer needs PYOPENGL_PLATFORM=egl (or osmesa) set before OpenGL is imported"
+            )
+        platform.init_context()
+    except GLUnavailable:
+        raise
+    except Exception as exc:
+        raise GLUnavailable(f"no OpenGL context ({type(exc).__name__}: {exc})") from None
+    return platform
+
+
+def _egl_platform_class():
+    """pyrender's EGL platform, made safe for several contexts in one process.
+
+    pyrender's ``delete_context`` calls ``eglTerminate`` on the display, which every context of the
+    process shares — closing one renderer would kill all others — and its ``make_uncurrent`` does
+    nothing, so a context stays bound to the thread that used it last.
+    """
+    from pyrender.platforms.egl import EGLPlatform
+
+    class _EGLPlatform(EGLPlatform):
+        def make_uncurrent(self):
+            from OpenGL.EGL import EGL_NO_CONTEXT, EGL_NO_SURFACE, eglMakeCurrent
+
+            if self._egl_display is not None:
+                eglMakeCurrent(self._egl_display, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT)
+
+        def delete_context(self):
+            from OpenGL.EGL import eglDestroyContext
+
+            if self._egl_display is not None and self._egl_context is not None:
+                self.make_uncurrent()
+                eglDestroyContext(self._egl_display, self._egl_context)
+            self._egl_context = None
+            self._egl_display = None
+
+    return _EGLPlatform
+
+
+class GLBackend:
+    """Face ids per pixel with OpenGL. ``size = (width, height)``; one context per instance."""
+
+    name = "gl"
+
+    def __init__(self, size: tuple[int, int]):
+        self.size = (int(size[0]), int(size[1]))
+        self._lock = threading.Lock()
+        self._platform = _make_platform(*self.size)
+        try:
+            self._platform.make_current()
+            self._setup()
+        except GLUnavailable:
+            self.close()
+            raise
+        except Exception as exc:
+            self.close()
+            raise GLUnavailable(f"OpenGL set-up failed ({type(exc).__name__}: {exc})") from None
+        finally:
+            self._release()
+        self._topology = None
+        self._vertex_key = None  # ("rigid", key) when the vertex buffer holds that rest pose
+        self._vertex_count = -1
+        self._model = np.eye(4)
+        self._n_indices = 0
+
+    # -- set-up -------------------------------------------------------------------------------
+    def _setup(self) -> None:
+        from OpenGL import GL
+
+        self.GL = GL
+        width, height = self.size
+        self.renderer_name = GL.glGetString(GL.GL_RENDERER)
+        self._program = self._link(
+            self._compile(_VERTEX_SHADER, GL.GL_VERTEX_SHADER),
+            self._compile(_FRAGMENT_SHADER, GL.GL_FRAGMENT_SHADER),
+        )
+        self._mvp_location = GL.glGetUniformLocation(self._program, "mvp")
+        self._vao = GL.glGenVertexArrays(1)
+        GL.glBindVertexArray(self._vao)
+        self._vbo, self._ebo = GL.glGenBuffers(2)
+        GL.glBindBuffer(GL.GL_ARRAY_BUFFER, self._vbo)
+        GL.glEnableVertexAttribArray(0)
+        GL.glVertexAttribPointer(0, 3, GL.GL_FLOAT, GL.GL_FALSE, 12, None)
+        GL.glBindBuffer(GL.GL_ELEMENT_ARRAY_BUFFER, self._ebo)
+
+        self._fbo = GL.glGenFramebuffers(1)
+        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self._fbo)
+        self._color_rb, self._depth_rb = GL.glGenRenderbuffers(2)
+        # Single-sample storage: glRenderbufferStorage, never the Multisample variant.
+        GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, self._color_rb)
+        GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_R32I, width, height)
+        GL.glFramebufferRenderbuffer(
+            GL.GL_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0, GL.GL_RENDERBUFFER, self._color_rb
+        )
+        GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, self._depth_rb)
+        GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_DEPTH_COMPONENT32F, width, height)
+        GL.glFramebufferRenderbuffer(
+            GL.GL_FRAMEBUFFER, GL.GL_DEPTH_ATTACHMENT, GL.GL_RENDERBUFFER, self._depth_rb
+        )
+        status = GL.glCheckFramebufferStatus(GL.GL_FRAMEBUFFER)
+        if status != GL.GL_FRAMEBUFFER_COMPLETE:
+            raise GLUnavailable(f"integer framebuffer incomplete (status 0x{int(status):x})")
+        GL.glDrawBuffers(1, [GL.GL_COLOR_ATTACHMENT0])
+        GL.glDisable(GL.GL_MULTISAMPLE)
+        GL.glDisable(GL.GL_CULL_FACE)
+        GL.glDisable(GL.GL_BLEND)
+        GL.glDisable(GL.GL_DITHER)
+        GL.glEnable(GL.GL_DEPTH_TEST)
+        GL.glDepthFunc(GL.GL_LESS)
+        GL.glViewport(0, 0, width, height)
+        self._readback = np.empty((height, width), np.int32)
+
+    def _compile(self, source: str, kind) -> int:
+        GL = self.GL
+        shader = GL.glCreateShader(kind)
+        GL.glShaderSource(shader, source)
+        GL.glCompileShader(shader)
+        if not GL.glGetShaderiv(shader, GL.GL_COMPILE_STATUS):
+            log = GL.glGetShaderInfoLog(shader)
+            raise GLUnavailable(f"face-id shader does not compile: {log!r}")
+        return shader
+
+    def _link(self, *shaders) -> int:
+        GL = self.GL
+        program = GL.glCreateProgram()
+        for s in shaders:
+            GL.glAttachShader(program, s)
+        GL.glLinkProgram(program)
+        if not GL.glGetProgramiv(program, GL.GL_LINK_STATUS):
+            raise GLUnavailable(
+                f"face-id program does not link: {GL.glGetProgramInfoLog(program)!r}"
+            )
+        for s in shaders:
+            GL.glDeleteShader(s)
+        return program
+
+    def _release(self) -> None:
+        platform = getattr(self, "_platform", None)
+        if platform is not None:
+            try:
+                platform.make_uncurrent()
+            except Exception:  # pragma: no cover - driver specific
+                pass
+
+    # -- drawing ------------------------------------------------------------------------------
+    def _upload(self, frame) -> None:
+        GL = self.GL
+        if frame.topology_key != self._topology or self._topology is None:
+            indices = np.ascontiguousarray(frame.faces, dtype=np.uint32)
+            GL.glBindBuffer(GL.GL_ELEMENT_ARRAY_BUFFER, self._ebo)
+            GL.glBufferData(GL.GL_ELEMENT_ARRAY_BUFFER, indices.nbytes, indices, GL.GL_STATIC_DRAW)
+            self._n_indices = indices.size
+            self._topology = frame.topology_key
+            self._vertex_key = None
+        rigid = frame.rigid
+        if rigid is not None:
+            key = ("rigid", rigid.key)
+            if key != self._vertex_key:
+                self._centre = self._write_vertices(rigid.rest_vertices)
+                self._vertex_key = key
+            self._model = rigid.matrix @ _translation(self._centre)
+        else:
+            # A deforming frame always uploads (20k vertices are 240 kB; a stale buffer is worse).
+            self._centre = self._write_vertices(frame.vertices)
+            self._vertex_key = None
+            self._model = _translation(self._centre)
+
+    def _write_vertices(self, vertices: np.ndarray) -> np.ndarray:
+        """Upload vertices relative to their centre (float32 keeps its precision near the mesh)."""
+        GL = self.GL
+        vertices = np.asarray(vertices, dtype=np.float64)
+        centre = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
+        data = np.ascontiguousarray(vertices - centre, dtype=np.float32)
+        GL.glBindBuffer(GL.GL_ARRAY_BUFFER, self._vbo)
+        if len(data) == self._vertex_count:
+            GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, data.nbytes, data)
+        else:
+            GL.glBufferData(GL.GL_ARRAY_BUFFER, data.nbytes, data, GL.GL_DYNAMIC_DRAW)
+            self._vertex_count = len(data)
+        return centre
+
+    def face_ids(self, frame) -> np.ndarray:
+        """(H, W) int64 index of the face seen through each pixel centre, −1 on background."""
+        width, height = self.size
+        if len(frame.faces) == 0:
+            return np.full((height, width), -1, np.int64)
+        with self._lock:
+            try:
+                self._platform.make_current()
+            except Exception:
+                # Someone terminated the EGL display (pyrender's own renderer does on delete):
+                # make a fresh context once and carry on.
+                self._restart()
+            try:
+                GL = self.GL
+                GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self._fbo)
+                GL.glViewport(0, 0, width, height)
+                GL.glBindVertexArray(self._vao)
+                GL.glUseProgram(self._program)
+                self._upload(frame)
+                camera = frame.camera
+                mvp = camera.projection(self.size) @ camera.world_to_camera @ self._model
+                GL.glUniformMatrix4fv(
+                    self._mvp_location, 1, GL.GL_TRUE, np.ascontiguousarray(mvp, np.float32)
+                )
+                GL.glClearBufferiv(GL.GL_COLOR, 0, np.array([-1, 0, 0, 0], np.int32))
+                GL.glClearBufferfv(GL.GL_DEPTH, 0, np.array([1.0], np.float32))
+                GL.glDrawElements(GL.GL_TRIANGLES, self._n_indices, GL.GL_UNSIGNED_INT, None)
+                GL.glReadBuffer(GL.GL_COLOR_ATTACHMENT0)
+                GL.glPixelStorei(GL.GL_PACK_ALIGNMENT, 4)
+                GL.glReadPixels(0, 0, width, height, GL.GL_RED_INTEGER, GL.GL_INT, self._readback)
+            finally:
+                self._release()
+        # GL's row 0 is the bottom of the image.
+        return self._readback[::-1].astype(np.int64)
+
+    def _restart(self) -> None:
+        self._platform = _make_platform(*self.size)
+        self._platform.make_current()
+        self._setup()
+        self._topology = None
+        self._vertex_key = None
+        self._vertex_count = -1
+
+    def close(self) -> None:
+        platform = getattr(self, "_platform", None)
+        if platform is None:
+            return
+        self._platform = None
+        try:
+            platform.delete_context()
+        except Exception:  # pragma: no cover - driver specific
+            pass
+
+    def __del__(self):  # pragma: no cover - interpreter shutdown order varies
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+def _translation(offset: np.ndarray) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, 3] = offset
+    return m
