@@ -1,0 +1,319 @@
+"""``linestyle keyframes list|add|remove STAGE``: the style keyframes stored in a shot's sidecar layer."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from . import camera_option
+
+_sidecar_option = click.option(
+    "--sidecar",
+    default=None,
+    type=click.Path(path_type=Path),
+    metavar="PATH",
+    help="Sidecar layer to use (default: <shot>.linestyle.usda beside the shot).",
+)
+_frame_option = click.option(
+    "--frame",
+    "-f",
+    "frame",
+    required=True,
+    type=float,
+    metavar="T",
+    help="Time code of the keyframe.",
+)
+
+
+def _fmt(t: float) -> str:
+    return str(int(t)) if float(t).is_integer() else f"{t:g}"
+
+
+@click.group("keyframes")
+def keyframes() -> None:
+    """List, add and remove the style keyframes of a shot.
+
+    Keyframes live in a sidecar layer, <shot>.linestyle.usda, which sublayers the shot: the shot's own
+    files are never rewritten, and any DCC or render-farm process that opens the sidecar sees the
+    whole shot plus the keyframes (codes included).
+
+    \b
+    Examples:
+      linestyle keyframes add shot.usdc --frame 18 --drawing key18.png --model bundle/
+      linestyle keyframes add shot.usdc --frame 84 --code z84.npy
+      linestyle keyframes list shot.usdc
+      linestyle keyframes remove shot.usdc --frame 18
+    """
+
+
+@keyframes.command("list")
+@click.argument("stage", type=click.Path(path_type=Path))
+@_sidecar_option
+@click.option("--json", "as_json", is_flag=True, help="Print the keyframes and settings as JSON.")
+def list_command(stage: Path, sidecar: Path | None, as_json: bool) -> None:
+    """Show the keyframes and line-style settings stored for STAGE.
+
+    \b
+    Examples:
+      linestyle keyframes list shot.usdc
+      linestyle keyframes list shot.usdc --json > keys.json
+    """
+    import numpy as np
+
+    from ..usd import load_style
+
+    style = load_style(stage, sidecar=sidecar)
+    if as_json:
+        payload = {"shot": None, "sidecar": None, "settings": None, "keyframes": None}
+        if style is not None:
+            payload = {
+                "shot": str(style.shot),
+                "sidecar": str(style.sidecar) if style.sidecar else None,
+                "settings": style.settings.to_dict(),
+                "keyframes": style.keyframes.to_dict(),
+            }
+        click.echo(json.dumps(payload, indent=2))
+        return
+    if style is None:
+        click.echo(f"{stage}: no keyframes (add one with `linestyle keyframes add`)")
+        return
+    keys, s = style.keyframes, style.settings
+    where = style.sidecar or style.shot
+    mode = ("eased" if keys.ease else "linear") + f", {keys.extrapolate} outside"
+    click.echo(f"{where}: {len(keys)} keyframe(s), z_dim {keys.z_dim or '-'}, {mode}")
+    if s.model or s.camera or s.size or s.stroke_style:
+        parts = [
+            f"model {s.model}" if s.model else None,
+            f"camera {s.camera}" if s.camera else None,
+            f"size {s.size[0]}x{s.size[1]}" if s.size else None,
+            f"stroke style {s.stroke_style}" if s.stroke_style else None,
+        ]
+        click.echo("  " + ", ".join(p for p in parts if p))
+    for key in keys:
+        norm = float(np.linalg.norm(key.code))
+        source = key.drawing or "code"
+        extra = ""
+        if key.report and "final_loss" in key.report:
+            extra = f"  loss {key.report['final_loss']:.4g}"
+        click.echo(f"  frame {_fmt(key.time):>6}  |z| {norm:8.4f}  {source}{extra}")
+
+
+def _load_model(model_path: Path | None):
+    from ..errors import BundleError
+
+    try:
+        from .. import load_model
+    except (ImportError, AttributeError):
+        raise BundleError(
+            "loading a model bundle is not available in this build; pass --code code.npy"
+        ) from None
+    try:
+        return load_model(model_path) if model_path is not None else load_model()
+    except ImportError as exc:
+        raise BundleError(
+            f"loading a model bundle is not available in this build ({exc}); pass --code code.npy"
+        ) from None
+
+
+def _embed(seq, t: float, drawing_path: Path, model, size):
+    """Embed a drawing at frame ``t`` with the model: (code, report as dict)."""
+    from ..errors import BundleError, DrawingError
+    from ..imaging import read_drawing
+
+    if not drawing_path.is_file():
+        raise DrawingError(f"{drawing_path}: drawing not found (frame {_fmt(t)}); check the path")
+    if not hasattr(model, "embed"):
+        raise BundleError(f"model {getattr(model, 'path', '')} cannot embed drawings; pass --code")
+    try:
+        from .. import geometry_maps
+    except (ImportError, AttributeError):
+        raise BundleError(
+            "geometry maps are not available in this build, so drawings cannot be embedded; "
+            "pass --code code.npy"
+        ) from None
+    maps = geometry_maps(seq, t, size=size)
+    drawing = read_drawing(drawing_path, size=size)
+    result = model.embed(drawing, maps)
+    code, report = result if isinstance(result, tuple) else (result, None)
+    if report is not None and hasattr(report, "as_dict"):
+        report = report.as_dict()
+    return code, report
+
+
+def _read_code(path: Path):
+    import numpy as np
+
+    from ..errors import KeyframeError
+
+    try:
+        if path.suffix == ".json":
+            code = np.asarray(json.loads(path.read_text()), dtype=np.float32)
+        else:
+            code = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise KeyframeError(
+            f"{path}: code file not found; give a .npy written by `linestyle embed`"
+        ) from None
+    except (OSError, ValueError) as exc:
+        raise KeyframeError(f"{path}: not a readable .npy code ({exc})") from None
+    return np.asarray(code, dtype=np.float32)
+
+
+@keyframes.command("add")
+@click.argument("stage", type=click.Path(path_type=Path))
+@_frame_option
+@click.option(
+    "--drawing",
+    "-d",
+    default=None,
+    type=click.Path(path_type=Path),
+    metavar="D.png",
+    help="Drawing at that frame, embedded with the model.",
+)
+@click.option(
+    "--code",
+    "-c",
+    "code_path",
+    default=None,
+    type=click.Path(path_type=Path),
+    metavar="CODE.npy",
+    help="A style code to store as it is (from `linestyle embed`).",
+)
+@click.option(
+    "--model",
+    "model_path",
+    default=None,
+    type=click.Path(path_type=Path),
+    metavar="BUNDLE",
+    help="Model bundle (default: the sidecar's, else the bundled one); stored in the sidecar.",
+)
+@camera_option
+@click.option(
+    "--size",
+    default=None,
+    metavar="N|WxH",
+    help="Resolution to store (default: the model's when embedding).",
+)
+@click.option("--stroke-style", default=None, metavar="NAME", help="Stroke style to store.")
+@click.option("--ease/--linear", default=None, help="Ease between keyframes (smoothstep) or not.")
+@click.option(
+    "--extrapolate",
+    type=click.Choice(["hold", "linear"]),
+    default=None,
+    help="Outside the keyframes: hold the end codes or extrapolate linearly.",
+)
+@_sidecar_option
+def add_command(
+    stage,
+    frame,
+    drawing,
+    code_path,
+    model_path,
+    camera,
+    size,
+    stroke_style,
+    ease,
+    extrapolate,
+    sidecar,
+) -> None:
+    """Add (or replace) the keyframe at --frame, from a drawing or a stored code.
+
+    \b
+    Examples:
+      linestyle keyframes add shot.usdc --frame 18 --drawing key18.png --model bundle/
+      linestyle keyframes add shot.usdc --frame 84 --code z84.npy --ease
+    """
+    from ..errors import KeyframeError
+    from ..keyframes import Keyframes, check_time_in_range, file_sha256
+    from ..usd import load_style, save_keyframes
+    from . import parse_size_option
+
+    if (drawing is None) == (code_path is None):
+        raise click.UsageError("give exactly one of --drawing D.png or --code code.npy")
+    style = load_style(stage, sidecar=sidecar) if (sidecar is None or sidecar.exists()) else None
+    keys = style.keyframes.copy() if style is not None else Keyframes()
+    stored_model = style.settings.model if style is not None else None
+    size_wh = parse_size_option(size) if size else None
+    model = None
+    if drawing is not None or model_path is not None:
+        chosen = (
+            model_path if model_path is not None else (Path(stored_model) if stored_model else None)
+        )
+        model = _load_model(chosen)
+        z_dim = int(model.z_dim)
+        if len(keys) and keys.z_dim != z_dim:
+            raise KeyframeError(
+                f"{stage}: stored keyframes have {keys.z_dim}-value codes but the model uses "
+                f"{z_dim}; remove them or use the model they were embedded with"
+            )
+    if drawing is not None:
+        from ..stage import open_stage
+
+        seq = open_stage(stage, camera=camera or (style.settings.camera if style else None))
+        check_time_in_range(frame, seq.time_codes[0], seq.time_codes[-1], str(stage))
+        t = seq.check_time(frame)  # embedding needs the geometry of an actual frame
+        embed_size = size_wh or (style.settings.size if style and style.settings.size else None)
+        embed_size = embed_size or tuple(int(v) for v in model.size)
+        code, report = _embed(seq, t, drawing, model, embed_size)
+        previous = keys.add(
+            t, code, drawing=drawing.resolve(), drawing_hash=file_sha256(drawing), report=report
+        )
+        size_wh = size_wh or embed_size
+    else:
+        code = _read_code(code_path)
+        if model is not None and code.reshape(-1).size != int(model.z_dim):
+            raise KeyframeError(
+                f"{code_path}: code has {code.reshape(-1).size} values but the model uses "
+                f"{int(model.z_dim)} (z_dim); embed the drawing with this model"
+            )
+        try:
+            previous = keys.add(frame, code)
+        except KeyframeError as exc:
+            raise KeyframeError(f"{code_path}: {exc}") from None
+    if ease is not None:
+        keys.ease = ease
+    if extrapolate is not None:
+        keys.extrapolate = extrapolate
+    path = save_keyframes(
+        stage,
+        keys,
+        sidecar,
+        model=model_path.resolve() if model_path is not None else None,
+        size=size_wh,
+        stroke_style=stroke_style,
+        camera=camera,
+        z_dim=int(model.z_dim) if model is not None else None,
+    )
+    verb = "replaced" if previous is not None else "added"
+    click.echo(f"{verb} keyframe at frame {_fmt(frame)} in {path} ({len(keys)} keyframe(s))")
+
+
+@keyframes.command("remove")
+@click.argument("stage", type=click.Path(path_type=Path))
+@_frame_option
+@_sidecar_option
+def remove_command(stage: Path, frame: float, sidecar: Path | None) -> None:
+    """Remove the keyframe at --frame (the sidecar stays, possibly with no keyframes).
+
+    \b
+    Example:
+      linestyle keyframes remove shot.usdc --frame 18
+    """
+    from ..errors import KeyframeError
+    from ..usd import load_style, save_keyframes
+
+    style = load_style(stage, sidecar=sidecar)
+    if style is None:
+        raise KeyframeError(f"{stage}: has no keyframes to remove")
+    keys = style.keyframes.copy()
+    try:
+        keys.remove(frame)
+    except KeyframeError as exc:
+        raise KeyframeError(f"{style.sidecar or style.shot}: {exc}") from None
+    path = save_keyframes(stage, keys, sidecar if sidecar is not None else style.sidecar)
+    click.echo(f"removed keyframe at frame {_fmt(frame)} from {path} ({len(keys)} left)")
+
+
+command = keyframes

@@ -1,0 +1,372 @@
+"""The ``lineStyle:*`` attributes of the codeless ``LineStyleAPI`` schema, read and written directly.
+
+The schema (``usd_plugin/schema.usda``) is registered when ``linestyle`` is imported before pxr builds
+its schema registry. A DCC that initialised its own pxr first cannot register it any more (``ApplyAPI``
+then fails with "Cannot find a valid schema"), so nothing here relies on the plugin: the API name is
+added with ``prim.AddAppliedSchema`` (plain ``apiSchemas`` metadata), the attributes are created with
+their schema types and variability, and unauthored values fall back to :data:`FALLBACKS`, which equal
+the schema's fallbacks (a test holds them equal). The files written are the same with or without
+the plugin.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import KeyframeError
+from ..keyframes import Keyframes
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "API_NAME",
+    "FALLBACKS",
+    "SCHEMA_VERSION",
+    "StyleSettings",
+    "apply_api",
+    "find_style_prim",
+    "has_api",
+    "plugin_registered",
+    "read_keyframes",
+    "read_settings",
+    "write_keyframes",
+    "write_settings",
+]
+
+API_NAME = "LineStyleAPI"
+SCHEMA_VERSION = 1  # bump when the meaning or layout of the lineStyle:* attributes changes
+
+SCHEMA_VERSION_ATTR = "lineStyle:schemaVersion"
+MODEL_ATTR = "lineStyle:model"
+CAMERA_REL = "lineStyle:camera"
+RESOLUTION_ATTR = "lineStyle:resolution"
+STROKE_STYLE_ATTR = "lineStyle:strokeStyle"
+INTERPOLATION_ATTR = "lineStyle:interpolation"
+EXTRAPOLATION_ATTR = "lineStyle:extrapolation"
+CODE_DIM_ATTR = "lineStyle:keyframes:codeDim"
+TIMES_ATTR = "lineStyle:keyframes:times"
+CODES_ATTR = "lineStyle:keyframes:codes"
+DRAWINGS_ATTR = "lineStyle:keyframes:drawings"
+HASHES_ATTR = "lineStyle:keyframes:drawingHashes"
+REPORTS_ATTR = "lineStyle:keyframes:reports"
+
+# Fallback values, identical to usd_plugin/schema.usda (used when the plugin is not registered).
+FALLBACKS = {
+    SCHEMA_VERSION_ATTR: 1,
+    MODEL_ATTR: None,  # no fallback: the bundled default model
+    RESOLUTION_ATTR: (256, 256),
+    STROKE_STYLE_ATTR: "",
+    INTERPOLATION_ATTR: "linear",
+    EXTRAPOLATION_ATTR: "hold",
+    CODE_DIM_ATTR: 0,
+    TIMES_ATTR: (),
+    CODES_ATTR: (),
+    DRAWINGS_ATTR: (),
+    HASHES_ATTR: (),
+    REPORTS_ATTR: (),
+}
+
+
+def _type_names():
+    from pxr import Sdf
+
+    t = Sdf.ValueTypeNames
+    return {
+        SCHEMA_VERSION_ATTR: t.Int,
+        MODEL_ATTR: t.Asset,
+        RESOLUTION_ATTR: t.Int2,
+        STROKE_STYLE_ATTR: t.String,
+        INTERPOLATION_ATTR: t.Token,
+        EXTRAPOLATION_ATTR: t.Token,
+        CODE_DIM_ATTR: t.Int,
+        TIMES_ATTR: t.DoubleArray,
+        CODES_ATTR: t.FloatArray,
+        DRAWINGS_ATTR: t.AssetArray,
+        HASHES_ATTR: t.StringArray,
+        REPORTS_ATTR: t.StringArray,
+    }
+
+
+@dataclass
+class StyleSettings:
+    """The non-keyframe settings of a ``LineStyleAPI`` prim (None: not authored)."""
+
+    model: str | None = None  # model bundle path (absolute once read from a layer)
+    camera: str | None = None  # camera prim path
+    size: tuple[int, int] | None = None  # (width, height)
+    stroke_style: str | None = None
+    schema_version: int = SCHEMA_VERSION
+    prim: str | None = None  # path of the prim holding the schema
+    extra: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {
+            "model": self.model,
+            "camera": self.camera,
+            "size": list(self.size) if self.size else None,
+            "stroke_style": self.stroke_style,
+            "schema_version": self.schema_version,
+            "prim": self.prim,
+        }
+
+
+def plugin_registered() -> bool:
+    """Whether pxr's schema registry knows ``LineStyleAPI`` in this process."""
+    from pxr import Usd
+
+    return Usd.SchemaRegistry().FindAppliedAPIPrimDefinition(API_NAME) is not None
+
+
+def has_api(prim) -> bool:
+    """Whether ``LineStyleAPI`` is applied to ``prim`` — read from the ``apiSchemas`` metadata, so the
+    answer is right whether or not the plugin is registered (``prim.HasAPI`` needs the plugin)."""
+    if not prim or not prim.IsValid():
+        return False
+    op = prim.GetMetadata("apiSchemas")
+    if op is None:
+        return False
+    return API_NAME in op.ApplyOperations([])
+
+
+def apply_api(prim) -> None:
+    """Apply ``LineStyleAPI`` to ``prim`` in the current edit target and author the schema version."""
+    if not has_api(prim):
+        prim.AddAppliedSchema(API_NAME)
+    _set(prim, SCHEMA_VERSION_ATTR, SCHEMA_VERSION)
+
+
+def find_style_prim(stage):
+    """The prim holding ``LineStyleAPI``: the default prim, else the first root prim that has it."""
+    default = stage.GetDefaultPrim()
+    if default and has_api(default):
+        return default
+    for prim in stage.GetPseudoRoot().GetAllChildren():
+        if has_api(prim):
+            return prim
+    return None
+
+
+# -- low level ---------------------------------------------------------------------------------
+
+
+def _get(prim, name: str):
+    attr = prim.GetAttribute(name)
+    if attr and attr.HasAuthoredValue():
+        value = attr.Get()
+        if value is not None:
+            return value
+    return FALLBACKS[name]
+
+
+def _set(prim, name: str, value) -> None:
+    from pxr import Sdf
+
+    # CreateAttribute in every case, so the spec written is the same with or without the plugin.
+    attr = prim.CreateAttribute(
+        name, _type_names()[name], custom=False, variability=Sdf.VariabilityUniform
+    )
+    if not attr.Set(value):
+        raise KeyframeError(f"{prim.GetPath()}: cannot write {name}")
+
+
+def _authoring_layer_dir(attr) -> Path | None:
+    """Folder of the strongest layer authoring ``attr`` (relative asset paths are anchored there)."""
+    stack = attr.GetPropertyStack()
+    if stack:
+        real = stack[0].layer.realPath
+        if real:
+            return Path(real).parent
+    return None
+
+
+def _resolve_asset(attr, asset) -> str | None:
+    text = asset.path if asset is not None else ""
+    if not text:
+        return None
+    if asset.resolvedPath:
+        return str(asset.resolvedPath)
+    if os.path.isabs(text):
+        return text
+    anchor = _authoring_layer_dir(attr)
+    return os.path.normpath(str(anchor / text)) if anchor is not None else text
+
+
+def _anchored(path: str | os.PathLike | None, layer_dir: Path) -> str:
+    """An asset path for ``path`` relative to ``layer_dir`` when it can be (portable sidecars)."""
+    if path is None or os.fspath(path) == "":
+        return ""
+    absolute = os.path.abspath(os.fspath(path))
+    try:
+        rel = os.path.relpath(absolute, layer_dir)
+    except ValueError:  # another drive on Windows
+        return absolute.replace(os.sep, "/")
+    rel = rel.replace(os.sep, "/")
+    return rel if rel.startswith("../") else "./" + rel
+
+
+def _check_version(prim, source: str) -> int:
+    version = int(_get(prim, SCHEMA_VERSION_ATTR))
+    if version > SCHEMA_VERSION:
+        raise KeyframeError(
+            f"{source}: {prim.GetPath()} was written by a newer linestyle (lineStyle schema version "
+            f"{version}, this one reads up to {SCHEMA_VERSION}); upgrade linestyle to use it"
+        )
+    return version
+
+
+# -- keyframes ---------------------------------------------------------------------------------
+
+
+def read_keyframes(prim, source: str | None = None) -> Keyframes:
+    """The keyframes stored on a ``LineStyleAPI`` prim (an empty set when none are authored)."""
+    source = source or str(prim.GetStage().GetRootLayer().identifier)
+    _check_version(prim, source)
+    where = f"{source}: {prim.GetPath()}"
+    times = np.asarray(_get(prim, TIMES_ATTR), dtype=np.float64).reshape(-1)
+    codes = np.asarray(_get(prim, CODES_ATTR), dtype=np.float32).reshape(-1)
+    code_dim = int(_get(prim, CODE_DIM_ATTR))
+    n = len(times)
+    if n and code_dim <= 0:
+        raise KeyframeError(
+            f"{where}: {n} keyframe(s) but {CODE_DIM_ATTR} is {code_dim}; the layer is damaged — "
+            "restore it from version control or re-add the keyframes"
+        )
+    if codes.size != n * code_dim:
+        raise KeyframeError(
+            f"{where}: {CODES_ATTR} holds {codes.size} values, expected {n} keyframe(s) x "
+            f"{code_dim}; the layer is damaged — restore it from version control or re-add them"
+        )
+    if n > 1 and np.any(np.diff(times) <= 0):
+        raise KeyframeError(
+            f"{where}: {TIMES_ATTR} is not strictly increasing; the layer is damaged"
+        )
+    drawings_attr = prim.GetAttribute(DRAWINGS_ATTR)
+    drawings = list(_get(prim, DRAWINGS_ATTR))
+    hashes = list(_get(prim, HASHES_ATTR))
+    reports = list(_get(prim, REPORTS_ATTR))
+    interpolation = str(_get(prim, INTERPOLATION_ATTR))
+    extrapolation = str(_get(prim, EXTRAPOLATION_ATTR))
+    if interpolation not in ("linear", "ease"):
+        raise KeyframeError(f"{where}: unknown {INTERPOLATION_ATTR} {interpolation!r}")
+    if extrapolation not in ("hold", "linear"):
+        raise KeyframeError(f"{where}: unknown {EXTRAPOLATION_ATTR} {extrapolation!r}")
+    keys = Keyframes(
+        z_dim=code_dim if code_dim > 0 else None,
+        extrapolate=extrapolation,
+        ease=interpolation == "ease",
+    )
+    codes = codes.reshape(n, code_dim) if n else codes
+    for i in range(n):
+        drawing = _resolve_asset(drawings_attr, drawings[i]) if i < len(drawings) else None
+        digest = str(hashes[i]) if i < len(hashes) and hashes[i] else None
+        report = None
+        if i < len(reports) and reports[i]:
+            try:
+                report = json.loads(reports[i])
+            except json.JSONDecodeError:
+                log.warning("%s: keyframe %g has an unreadable embedding report", where, times[i])
+        try:
+            keys.add(float(times[i]), codes[i], drawing, digest, report)
+        except KeyframeError as exc:
+            raise KeyframeError(f"{where}: {exc}") from None
+    return keys
+
+
+def write_keyframes(prim, keyframes: Keyframes, layer_dir: Path) -> None:
+    """Author ``keyframes`` on ``prim`` (all of them; an empty set leaves empty arrays)."""
+    from pxr import Sdf, Vt
+
+    apply_api(prim)
+    n = len(keyframes)
+    dim = keyframes.z_dim or 0
+    codes = keyframes.codes.reshape(-1) if n else np.zeros(0, np.float32)
+    _set(prim, CODE_DIM_ATTR, int(dim))
+    _set(prim, TIMES_ATTR, Vt.DoubleArray([float(t) for t in keyframes.times]))
+    _set(prim, CODES_ATTR, Vt.FloatArray.FromNumpy(np.ascontiguousarray(codes, np.float32)))
+    _set(
+        prim,
+        DRAWINGS_ATTR,
+        Sdf.AssetPathArray([Sdf.AssetPath(_anchored(k.drawing, layer_dir)) for k in keyframes]),
+    )
+    _set(prim, HASHES_ATTR, Vt.StringArray([k.drawing_hash or "" for k in keyframes]))
+    _set(
+        prim,
+        REPORTS_ATTR,
+        Vt.StringArray(
+            [
+                json.dumps(k.report, sort_keys=True) if k.report is not None else ""
+                for k in keyframes
+            ]
+        ),
+    )
+    _set(prim, INTERPOLATION_ATTR, "ease" if keyframes.ease else "linear")
+    _set(prim, EXTRAPOLATION_ATTR, keyframes.extrapolate)
+
+
+# -- settings ----------------------------------------------------------------------------------
+
+
+def read_settings(prim, source: str | None = None) -> StyleSettings:
+    """Model, camera, size and stroke style of a ``LineStyleAPI`` prim (None where unauthored)."""
+    source = source or str(prim.GetStage().GetRootLayer().identifier)
+    version = _check_version(prim, source)
+    settings = StyleSettings(schema_version=version, prim=str(prim.GetPath()))
+    model_attr = prim.GetAttribute(MODEL_ATTR)
+    if model_attr and model_attr.HasAuthoredValue():
+        settings.model = _resolve_asset(model_attr, model_attr.Get())
+    rel = prim.GetRelationship(CAMERA_REL)
+    if rel:
+        targets = rel.GetTargets()
+        settings.camera = str(targets[0]) if targets else None
+    res = prim.GetAttribute(RESOLUTION_ATTR)
+    if res and res.HasAuthoredValue():
+        value = res.Get()
+        settings.size = (int(value[0]), int(value[1]))
+    stroke = prim.GetAttribute(STROKE_STYLE_ATTR)
+    if stroke and stroke.HasAuthoredValue():
+        settings.stroke_style = str(stroke.Get()) or None
+    return settings
+
+
+def write_settings(
+    prim,
+    layer_dir: Path,
+    model: str | os.PathLike | None = None,
+    size: tuple[int, int] | None = None,
+    stroke_style: str | None = None,
+    camera: str | None = None,
+) -> None:
+    """Author the given settings on ``prim``; None leaves a setting as it is, "" clears it."""
+    from pxr import Gf, Sdf
+
+    apply_api(prim)
+    if model is not None:
+        if os.fspath(model) == "":
+            _clear(prim, MODEL_ATTR)
+        else:
+            _set(prim, MODEL_ATTR, Sdf.AssetPath(_anchored(model, layer_dir)))
+    if size is not None:
+        width, height = (int(v) for v in size)
+        if width <= 0 or height <= 0:
+            raise KeyframeError(f"size {width}x{height} must be positive")
+        _set(prim, RESOLUTION_ATTR, Gf.Vec2i(width, height))
+    if stroke_style is not None:
+        if stroke_style == "":
+            _clear(prim, STROKE_STYLE_ATTR)
+        else:
+            _set(prim, STROKE_STYLE_ATTR, str(stroke_style))
+    if camera is not None:
+        rel = prim.CreateRelationship(CAMERA_REL, custom=False)
+        rel.SetTargets([Sdf.Path(camera)] if camera else [])
+
+
+def _clear(prim, name: str) -> None:
+    attr = prim.GetAttribute(name)
+    if attr:
+        attr.Clear()
