@@ -172,6 +172,14 @@ def _next(a: np.ndarray, shift: int) -> np.ndarray:
     return a[[(k + shift) % 3 for k in range(3)]]
 
 
+def _cyclic_difference(a: np.ndarray, first: int, second: int) -> np.ndarray:
+    """``out[k] = a[k + first] - a[k + second]`` (indices mod 3) for a (3, m) array, no copies."""
+    out = np.empty_like(a)
+    for k in range(3):
+        np.subtract(a[(k + first) % 3], a[(k + second) % 3], out=out[k])
+    return out
+
+
 def estimate(
     vertices: np.ndarray,
     faces: np.ndarray,
@@ -214,7 +222,7 @@ def estimate(
 
     # -- per-corner positions and per-face edges (edge k opposite corner k) --
     px, py, pz = (gather(np.ascontiguousarray(vertices[:, c])) for c in range(3))
-    ex, ey, ez = (_next(p, 2) - _next(p, 1) for p in (px, py, pz))
+    ex, ey, ez = (_cyclic_difference(p, 2, 1) for p in (px, py, pz))
     # face normal from edges 1 and 2 (length 2A)
     fx = ey[1] * ez[2] - ez[1] * ey[2]
     fy = ez[1] * ex[2] - ex[1] * ez[2]
@@ -230,7 +238,7 @@ def estimate(
     nfx, nfy, nfz = fx * inv_area, fy * inv_area, fz * inv_area
 
     # -- corner weights (mixed Voronoi areas) --
-    wc = np.stack(mesh._mixed_corner_areas_soa(_rows(ex, ey, ez), np.where(valid, twice_area, 0.0)))
+    wc = np.stack(mesh._mixed_corner_areas_soa(l2, np.where(valid, twice_area, 0.0)))
     wc *= valid
     wsum = scatter(wc)
     has_weight = wsum > 0
@@ -281,41 +289,45 @@ def estimate(
     q = np.where(valid, q, 0.0)
     s = p + r
 
+    # Every right-hand side below is sum_k e_k · (t_{k+2} - t_{k+1}) over the edges k of a face
+    # for some per-corner quantity t; re-indexed, it is sum_j t_j (e_{j+1} - e_{j+2}), so the
+    # differences along edges are never formed.
+    eu_d = _cyclic_difference(eu, 1, 2)
+    ev_d = _cyclic_difference(ev, 1, 2)
+
     # -- per-face second fundamental form from normal differences (paper eq. 3) --
     cnx, cny, cnz = gather(nx), gather(ny), gather(nz)
-    dnx, dny, dnz = (_next(c, 2) - _next(c, 1) for c in (cnx, cny, cnz))
-    dnu = dnx * ufx + dny * ufy + dnz * ufz
-    dnv = dnx * vfx + dny * vfy + dnz * vfz
-    rhs = [(eu * dnu).sum(0), (ev * dnu + eu * dnv).sum(0), (ev * dnv).sum(0)]
+    nuf = cnx * ufx + cny * ufy + cnz * ufz  # vertex normals in the face frame, (3, m)
+    nvf = cnx * vfx + cny * vfy + cnz * vfz
+    rhs = [(eu_d * nuf).sum(0), (ev_d * nuf + eu_d * nvf).sum(0), (ev_d * nvf).sum(0)]
     rhs = [np.where(valid, b, 0.0) for b in rhs]
     fe, ff, fg = _solve_tridiagonal([p, s, r], q, rhs)
 
     # -- rotate each face frame onto each corner's vertex tangent plane --
     # For x tangent at the vertex, the minimal rotation taking n_v to n_f maps x to
     # x - (x·n_f)/(1 + n_v·n_f) (n_v + n_f); its coordinates in (u_f, v_f) are
-    # M[x, y] = x·y - (x·n_f)(n_v·y)/(1 + n_v·n_f).
+    # x·y - (x·n_f)(n_v·y)/(1 + n_v·n_f) for y in (u_f, v_f). The rotated (u_v, w_v) stay an
+    # orthonormal right-handed pair in the face plane, so the whole change of frame is one
+    # planar rotation: rotated u_v = (cos β, sin β), rotated w_v = (-sin β, cos β).
     cux, cuy, cuz = gather(ux), gather(uy), gather(uz)
-    cwx, cwy, cwz = gather(wx), gather(wy), gather(wz)
     cos_nf = cnx * nfx + cny * nfy + cnz * nfz
     inv_1c = 1.0 / np.maximum(1.0 + cos_nf, 1e-12)
-    nu = (cnx * ufx + cny * ufy + cnz * ufz) * inv_1c
-    nv = (cnx * vfx + cny * vfy + cnz * vfz) * inv_1c
-    un = cux * nfx + cuy * nfy + cuz * nfz
-    wn_ = cwx * nfx + cwy * nfy + cwz * nfz
-    m11 = cux * ufx + cuy * ufy + cuz * ufz - un * nu
-    m12 = cux * vfx + cuy * vfy + cuz * vfz - un * nv
-    m21 = cwx * ufx + cwy * ufy + cwz * ufz - wn_ * nu
-    m22 = cwx * vfx + cwy * vfy + cwz * vfz - wn_ * nv
+    un = (cux * nfx + cuy * nfy + cuz * nfz) * inv_1c
+    cb = cux * ufx + cuy * ufy + cuz * ufz - un * nuf
+    sb = cux * vfx + cuy * vfy + cuz * vfz - un * nvf
+    # renormalise against round-off (and the clamp at n_v = -n_f); degenerate faces give 0
+    norm = np.sqrt(cb * cb + sb * sb)
+    inv_norm = np.where(norm > 0, 1.0 / np.where(norm > 0, norm, 1.0), 0.0)
+    cb *= inv_norm
+    sb *= inv_norm
 
-    # II in the vertex frame: M II_f M^T, weighted
+    # II in the vertex frame: R(β) II_f R(β)ᵀ, weighted by the corner areas
+    cc_b, ss_b, cs_b = cb * cb, sb * sb, cb * sb
     fe_w, ff_w, fg_w = fe * wc, ff * wc, fg * wc  # (3, m) by broadcasting
-    t11 = m11 * fe_w + m12 * ff_w
-    t12 = m11 * ff_w + m12 * fg_w
-    t21 = m21 * fe_w + m22 * ff_w
-    t22 = m21 * ff_w + m22 * fg_w
-    ve = scatter(t11 * m11 + t12 * m12) * inv_wsum
-    vf = scatter(t11 * m21 + t12 * m22) * inv_wsum
-    vg = scatter(t21 * m21 + t22 * m22) * inv_wsum
+    two_f_cs = 2.0 * ff_w * cs_b
+    ve = scatter(fe_w * cc_b + two_f_cs + fg_w * ss_b) * inv_wsum
+    vf = scatter((fg_w - fe_w) * cs_b + ff_w * (cc_b - ss_b)) * inv_wsum
+    vg = scatter(fe_w * ss_b - two_f_cs + fg_w * cc_b) * inv_wsum
 
     # -- closed-form 2x2 symmetric eigen decomposition --
     half_sum = 0.5 * (ve + vg)
@@ -339,45 +351,40 @@ def estimate(
     d2 = np.stack([c1 * wx - s1 * ux, c1 * wy - s1 * uy, c1 * wz - s1 * uz], axis=1)
 
     # -- derivatives: vertex tensors in face frames, then least squares on their differences --
+    # rotated d1 = (cos α, sin α), rotated d2 = (-sin α, cos α) in (u_f, v_f), α = φ + β
     cc1, cs1 = gather(c1), gather(s1)
-    a11 = cc1 * m11 + cs1 * m21  # coordinates of the rotated d1 in (u_f, v_f)
-    a12 = cc1 * m12 + cs1 * m22
-    a21 = cc1 * m21 - cs1 * m11  # rotated d2 = -s1 u + c1 w
-    a22 = cc1 * m22 - cs1 * m12
+    ca_ = cc1 * cb - cs1 * sb
+    sa_ = cc1 * sb + cs1 * cb
+    cc_a, ss_a, cs_a = ca_ * ca_, sa_ * sa_, ca_ * sa_
     ck1, ck2 = gather(k1), gather(k2)
-    te = ck1 * a11 * a11 + ck2 * a21 * a21
-    tf = ck1 * a11 * a12 + ck2 * a21 * a22
-    tg = ck1 * a12 * a12 + ck2 * a22 * a22
-    de, df, dg = (_next(t, 2) - _next(t, 1) for t in (te, tf, tg))
+    te = ck1 * cc_a + ck2 * ss_a
+    tf = (ck1 - ck2) * cs_a
+    tg = ck1 * ss_a + ck2 * cc_a
     rhs = [
-        (eu * de).sum(0),
-        (ev * de + eu * df).sum(0),
-        (ev * df + eu * dg).sum(0),
-        (ev * dg).sum(0),
+        (eu_d * te).sum(0),
+        (ev_d * te + eu_d * tf).sum(0),
+        (ev_d * tf + eu_d * tg).sum(0),
+        (ev_d * tg).sum(0),
     ]
     rhs = [np.where(valid, b, 0.0) for b in rhs]
-    ca, cb, cc, cd = _solve_tridiagonal([p, s, s, r], q, rhs)
-    # weighted cubic coefficients (broadcast face -> corners)
-    ca, cb, cc, cd = ca * wc, cb * wc, cc * wc, cd * wc
-    x1, x2, y1, y2 = a11, a12, a21, a22
-    x1x1, x1x2, x2x2 = x1 * x1, x1 * x2, x2 * x2
-    y1y1, y1y2, y2y2 = y1 * y1, y1 * y2, y2 * y2
-    # C(x,x,x), C(x,x,y), C(x,y,y), C(y,y,y) of the symmetric cubic (a, b, c, d)
-    da = ca * x1x1 * x1 + 3 * cb * x1x1 * x2 + 3 * cc * x1 * x2x2 + cd * x2x2 * x2
-    db = (
-        ca * x1x1 * y1
-        + cb * (x1x1 * y2 + 2 * x1x2 * y1)
-        + cc * (x2x2 * y1 + 2 * x1x2 * y2)
-        + cd * x2x2 * y2
+    fa, fb, fc, fd = _solve_tridiagonal([p, s, s, r], q, rhs)
+    # Re-express the face cubic in each corner's rotated principal frame x = (cos α, sin α),
+    # y = (-sin α, cos α). Along the unit vector at angle t a symmetric cubic is
+    # C(t) = Re(conj(P1) e^{it}) + Re(conj(P3) e^{3it}) with P1 = 3/4 (a + c, b + d) and
+    # P3 = 1/4 (a - 3c, 3b - d); turning the frame by α multiplies P1 by e^{-iα} and P3 by
+    # e^{-3iα}. The weighted sums are linear, so P1, P3 are averaged and converted per vertex.
+    r1, i1 = 0.75 * (fa + fc), 0.75 * (fb + fd)
+    r3, i3 = 0.25 * (fa - 3.0 * fc), 0.25 * (3.0 * fb - fd)
+    wca, wsa = wc * ca_, wc * sa_
+    wc3 = wca * (cc_a - 3.0 * ss_a)  # weight · cos 3α
+    ws3 = wsa * (3.0 * cc_a - ss_a)  # weight · sin 3α
+    p1r = scatter(r1 * wca + i1 * wsa)
+    p1i = scatter(i1 * wca - r1 * wsa)
+    p3r = scatter(r3 * wc3 + i3 * ws3)
+    p3i = scatter(i3 * wc3 - r3 * ws3)
+    dcurv = np.stack(
+        [p1r + p3r, p1i * (1.0 / 3.0) + p3i, p1r * (1.0 / 3.0) - p3r, p1i - p3i], axis=1
     )
-    dc = (
-        ca * x1 * y1y1
-        + cb * (y1y1 * x2 + 2 * y1y2 * x1)
-        + cc * (y2y2 * x1 + 2 * y1y2 * x2)
-        + cd * x2 * y2y2
-    )
-    dd = ca * y1y1 * y1 + 3 * cb * y1y1 * y2 + 3 * cc * y1 * y2y2 + cd * y2y2 * y2
-    dcurv = np.stack([scatter(da), scatter(db), scatter(dc), scatter(dd)], axis=1)
     dcurv *= inv_wsum[:, None]
 
     return Curvature(
@@ -405,11 +412,6 @@ def _feature_size(k1, point_areas, vertices, edge_length) -> float:
     typical = float(np.median(k)) if k.size else 0.0
     size = 1.0 / typical if typical > 0 else diag
     return float(min(max(size, edge_length), max(diag, edge_length)))
-
-
-def _rows(ex, ey, ez):
-    """Edge vectors of corners as a list of three SoA triples (the layout of the mesh helpers)."""
-    return [(ex[k], ey[k], ez[k]) for k in range(3)]
 
 
 def _tangent_frame(nx, ny, nz):

@@ -28,6 +28,7 @@ __all__ = [
     "edge_topology",
     "edges",
     "face_areas",
+    "face_neighbors",
     "face_normals",
     "mixed_corner_areas",
     "point_areas",
@@ -131,16 +132,16 @@ def corner_angles(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return out
 
 
-def _mixed_corner_areas_soa(e, twice_area):
-    """Meyer et al. 2003 mixed (Voronoi) area of each corner from SoA edge vectors.
+def _mixed_corner_areas_soa(l2, twice_area):
+    """Meyer et al. 2003 mixed (Voronoi) area of each corner.
 
-    Returns a list of three (m,) arrays. Non-obtuse triangles split their area by the Voronoi
-    (circumcentre) rule; an obtuse triangle gives half its area to the obtuse corner and a quarter to
-    each other corner, so the weights stay positive and sum to the face area.
+    ``l2`` holds the squared lengths of edges 0, 1, 2 (edge k opposite corner k), ``twice_area``
+    twice the face areas; returns three arrays, one per corner. Non-obtuse triangles split their
+    area by the Voronoi (circumcentre) rule; an obtuse triangle gives half its area to the obtuse
+    corner and a quarter to each other corner, so the weights stay positive and sum to the area.
     """
-    l2 = [_dot(ek, ek) for ek in e]
-    # dot product of the two edges leaving corner k: (k+2) and reversed (k+1)
-    dots = [-_dot(e[(k + 2) % 3], e[(k + 1) % 3]) for k in range(3)]
+    # dot product of the two edges leaving corner k, by the law of cosines
+    dots = [0.5 * (l2[(k + 1) % 3] + l2[(k + 2) % 3] - l2[k]) for k in range(3)]
     area = 0.5 * twice_area
     with np.errstate(divide="ignore", invalid="ignore"):
         # cot(angle at corner k) = dot_k / (2 A); Voronoi part of corner k:
@@ -170,7 +171,8 @@ def mixed_corner_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     vertices, faces = _check(vertices, faces)
     e = _edges_soa(vertices, faces)
     n = _cross(e[1], e[2])
-    return np.stack(_mixed_corner_areas_soa(e, np.sqrt(_dot(n, n))), axis=1)
+    l2 = [_dot(ek, ek) for ek in e]
+    return np.stack(_mixed_corner_areas_soa(l2, np.sqrt(_dot(n, n))), axis=1)
 
 
 def point_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -360,6 +362,38 @@ def vertex_neighbors(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np
     indptr = np.zeros(n_vertices + 1, dtype=np.int64)
     np.cumsum(np.bincount(src, minlength=n_vertices), out=indptr[1:])
     return indptr, dst[order]
+
+
+def face_neighbors(
+    faces: np.ndarray, topology: EdgeTopology | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Faces sharing an edge with every face, as CSR ``(indptr (m + 1,), face indices)``.
+
+    Each list is sorted; on a closed manifold every face has 3 neighbours, fewer on boundaries,
+    more around non-manifold edges (every pair of faces on such an edge counts as neighbours).
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    topo = edge_topology(faces) if topology is None else topology
+    m = len(faces)
+    # all faces of every edge, grouped by edge (the half-edges of edge_topology, regrouped)
+    edge_of_corner = topo.face_edges.T.ravel()
+    face_of_corner = np.tile(np.arange(m), 3)
+    order = np.argsort(edge_of_corner, kind="stable")
+    e_sorted, f_sorted = edge_of_corner[order], face_of_corner[order]
+    starts = np.flatnonzero(np.r_[True, e_sorted[1:] != e_sorted[:-1]])
+    counts = np.diff(np.r_[starts, len(e_sorted)])
+    # pairs (f, g) of distinct faces on the same edge
+    group = np.repeat(np.arange(len(starts)), counts)
+    pair_count = counts[group]
+    src = np.repeat(f_sorted, pair_count)
+    offset = np.arange(len(src)) - np.repeat(np.cumsum(pair_count) - pair_count, pair_count)
+    dst = f_sorted[np.repeat(starts[group], pair_count) + offset]
+    keep = src != dst
+    src, dst = src[keep], dst[keep]
+    pairs = np.unique(np.stack([src, dst], axis=1), axis=0) if len(src) else np.zeros((0, 2), int)
+    indptr = np.zeros(m + 1, dtype=np.int64)
+    np.cumsum(np.bincount(pairs[:, 0], minlength=m), out=indptr[1:])
+    return indptr, pairs[:, 1].astype(np.int64)
 
 
 def dihedral_angles(

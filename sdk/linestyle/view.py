@@ -15,7 +15,7 @@ With ``v`` the unit vector from a vertex towards the eye, ``n`` its normal, θ t
   distance), signed by the normal curvature of the surface direction that projects onto that screen
   direction (positive = convex, as k1); ``t1`` is that surface direction and ``dt1q1`` the derivative of
   q1 along it per unit of screen distance (apparent ridges: ``dt1q1 = 0``, decreasing across, with
-  large ``|q1|``).
+  large ``|q1|``; valleys where q1 < 0).
 
 The screen plane here is the plane orthogonal to ``v`` at the vertex, so distances are those of the
 tangent plane's orthographic image along ``v`` (local, per vertex; no perspective scale).
@@ -62,7 +62,9 @@ class ViewQuantities:
     dt1q1 : (n,) float64
         Derivative of q1 along t1 per unit of screen distance (``∇q1 · P⁻¹ s1`` for the unit screen
         direction s1), 1 / length², from the Voronoi-weighted average of the per-face gradients of
-        the piecewise-linear q1.
+        the piecewise-linear ``|q1|``, times the vertex's sign of q1 (so a sign change of q1
+        between neighbours does not read as a huge derivative). Apparent ridges: zero crossings
+        of dt1q1 where q1 > 0 is a maximum along t1; apparent valleys: q1 < 0 a minimum.
     max_secant : float
         The clamp used: ``sec θ = 1 / max(|cos θ|, 1 / max_secant)``.
     """
@@ -208,11 +210,15 @@ def quantities_from(
     t_2 = s_2 + proj * v
     t_len = np.sqrt(t_1 * t_1 + t_2 * t_2)  # >= 1 (P⁻¹ only stretches)
     normal_curv = k1 * t_1 * t_1 + k2 * t_2 * t_2
-    q1 = np.where(normal_curv < 0, -1.0, 1.0) * np.sqrt(np.maximum(sigma_sq, 0.0))
+    q1_sign = np.where(normal_curv < 0, -1.0, 1.0)
+    q1_size = np.sqrt(np.maximum(sigma_sq, 0.0))
+    q1 = q1_sign * q1_size
     t1 = (t_1 / t_len)[:, None] * d1 + (t_2 / t_len)[:, None] * d2
 
-    grad = _vertex_gradient(vertices, curvature, q1)
-    dt1q1 = (grad[0] * t1[:, 0] + grad[1] * t1[:, 1] + grad[2] * t1[:, 2]) * t_len
+    # Differentiate the magnitude (continuous where the sign of q1 flips between neighbours) and
+    # apply the vertex's sign: equal to D_t1 q1 wherever the sign is locally constant.
+    grad = _vertex_gradient(vertices, curvature, q1_size)
+    dt1q1 = (grad[0] * t1[:, 0] + grad[1] * t1[:, 1] + grad[2] * t1[:, 2]) * (t_len * q1_sign)
 
     return ViewQuantities(
         view=np.stack([vx, vy, vz], axis=1),

@@ -168,6 +168,22 @@ def test_alternating_grid_has_valence_4_and_8():
     assert sorted(set(valence.tolist())) == [4, 8]
 
 
+def test_face_neighbors_closed_open_and_non_manifold(torus):
+    indptr, nbrs = mesh.face_neighbors(torus.faces)
+    assert (np.diff(indptr) == 3).all()
+    f = torus.faces
+    for i in (0, 5, len(f) - 1):
+        ring = nbrs[indptr[i] : indptr[i + 1]]
+        shared = [len(set(f[i]) & set(f[j])) for j in ring]
+        assert shared == [2, 2, 2]
+    open_faces = shapes.grid_faces(3, 3, wrap_u=False, wrap_v=False)
+    assert sorted(set(np.diff(mesh.face_neighbors(open_faces)[0]).tolist())) == [1, 2, 3]
+    fan = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])  # three faces on edge (0, 1)
+    indptr, nbrs = mesh.face_neighbors(fan)
+    assert [nbrs[indptr[i] : indptr[i + 1]].tolist() for i in range(3)] == [[1, 2], [0, 2], [0, 1]]
+    assert mesh.edge_topology(fan).edge_face_count.max() == 3
+
+
 def test_vertex_faces_counts_isolated_vertices():
     indptr, _ = mesh.vertex_faces(np.array([[0, 1, 2]]), 5)
     np.testing.assert_array_equal(indptr, [0, 1, 2, 3, 3, 3])
