@@ -28,12 +28,14 @@ __all__ = [
     "edge_topology",
     "edges",
     "face_areas",
+    "face_gradients",
     "face_neighbors",
     "face_normals",
     "mixed_corner_areas",
     "point_areas",
     "tangent_basis",
     "vertex_faces",
+    "vertex_gradients",
     "vertex_neighbors",
     "vertex_normals",
 ]
@@ -232,6 +234,88 @@ def _vertex_normals_soa(e, fn, faces, n_vertices, weighting):
     for c in range(3):
         out[:, c] = np.bincount(index, weights=weights * np.tile(fn[c], 3), minlength=n_vertices)
     return _normalize_rows(out)
+
+
+def _face_gradient_soa(vertices, faces, field):
+    """Per-face gradient of the piecewise-linear interpolant of a vertex field, as SoA (m,) x3.
+
+    ``∇f = n_f × Σ_k f_k e_k / (2A)`` with edge e_k opposite corner k, i.e.
+    ``(fn × Σ_k f_k e_k) / |fn|²`` for the unnormalised face normal fn (length 2A); 0 on
+    degenerate faces.
+    """
+    ft = np.ascontiguousarray(faces.T)
+    px, py, pz = (np.ascontiguousarray(vertices[:, c])[ft] for c in range(3))
+    ex, ey, ez = (p[[2, 0, 1]] - p[[1, 2, 0]] for p in (px, py, pz))
+    fx = ey[1] * ez[2] - ez[1] * ey[2]
+    fy = ez[1] * ex[2] - ex[1] * ez[2]
+    fz = ex[1] * ey[2] - ey[1] * ex[2]
+    f2 = fx * fx + fy * fy + fz * fz
+    fc = np.asarray(field, dtype=np.float64)[ft]
+    sx, sy, sz = (fc * ex).sum(0), (fc * ey).sum(0), (fc * ez).sum(0)
+    inv = np.where(f2 > 0, 1.0 / np.where(f2 > 0, f2, 1.0), 0.0)
+    return (fy * sz - fz * sy) * inv, (fz * sx - fx * sz) * inv, (fx * sy - fy * sx) * inv
+
+
+def _vertex_gradient_soa(vertices, faces, field, corner_areas_t, point_areas):
+    n = len(vertices)
+    if len(faces) == 0:
+        zero = np.zeros(n)
+        return zero, zero, zero
+    g = _face_gradient_soa(vertices, faces, field)
+    index = np.ascontiguousarray(faces.T).ravel()
+    inv = np.where(point_areas > 0, 1.0 / np.where(point_areas > 0, point_areas, 1.0), 0.0)
+    return tuple(
+        np.bincount(index, weights=(corner_areas_t * gc).ravel(), minlength=n) * inv for gc in g
+    )
+
+
+def face_gradients(vertices: np.ndarray, faces: np.ndarray, field: np.ndarray) -> np.ndarray:
+    """Gradient of the piecewise-linear interpolant of a per-vertex field on every face.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64
+    faces : (m, 3) int
+    field : (n,) float64
+
+    Returns
+    -------
+    (m, 3) float64
+        In the face planes; zero on degenerate faces.
+    """
+    vertices, faces = _check(vertices, faces)
+    return np.stack(_face_gradient_soa(vertices, faces, field), axis=1)
+
+
+def vertex_gradients(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    field: np.ndarray,
+    corner_areas: np.ndarray | None = None,
+) -> np.ndarray:
+    """Per-vertex gradient of a per-vertex field: face gradients averaged with corner areas.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64
+    faces : (m, 3) int
+    field : (n,) float64
+    corner_areas : (m, 3) float64, optional
+        Averaging weights; the mixed Voronoi areas (:func:`mixed_corner_areas`, also
+        ``Curvature.corner_areas``) by default.
+
+    Returns
+    -------
+    (n, 3) float64
+        Not projected onto the tangent plane (dot it with a tangent direction); zero for
+        isolated vertices.
+    """
+    vertices, faces = _check(vertices, faces)
+    if corner_areas is None:
+        corner_areas = mixed_corner_areas(vertices, faces)
+    wt = np.ascontiguousarray(np.asarray(corner_areas, dtype=np.float64).T)
+    total = np.bincount(faces.T.ravel(), weights=wt.ravel(), minlength=len(vertices))
+    return np.stack(_vertex_gradient_soa(vertices, faces, field, wt, total), axis=1)
 
 
 def _normalize_rows(n: np.ndarray) -> np.ndarray:

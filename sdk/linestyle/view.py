@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import mesh
 from .curvature import Curvature
 
 __all__ = ["ViewQuantities", "quantities", "quantities_from", "view_vectors_from_eye"]
@@ -236,34 +237,7 @@ def quantities_from(
 
 
 def _vertex_gradient(vertices: np.ndarray, curvature: Curvature, field: np.ndarray):
-    """Voronoi-weighted average of the per-face gradients of a piecewise-linear vertex field.
-
-    Per face, ``∇f = n_f × Σ_k f_k e_k / (2A)`` with edge ``e_k`` opposite corner k; returned as a
-    tuple of three (n,) arrays (x, y, z).
-    """
-    faces = curvature.faces
-    n = len(vertices)
-    if len(faces) == 0:
-        zero = np.zeros(n)
-        return zero, zero, zero
-    ft = np.ascontiguousarray(faces.T)
-    px, py, pz = (np.ascontiguousarray(vertices[:, c])[ft] for c in range(3))
-    ex, ey, ez = (p[[2, 0, 1]] - p[[1, 2, 0]] for p in (px, py, pz))
-    fx = ey[1] * ez[2] - ez[1] * ey[2]
-    fy = ez[1] * ex[2] - ex[1] * ez[2]
-    fz = ex[1] * ey[2] - ey[1] * ex[2]
-    f2 = fx * fx + fy * fy + fz * fz  # (2A)²
-    fc = field[ft]
-    sx, sy, sz = (fc * ex).sum(0), (fc * ey).sum(0), (fc * ez).sum(0)
-    # ∇f = (fn × Σ f_k e_k) / |fn|², fn the unnormalised face normal of length 2A
-    inv = np.where(f2 > 0, 1.0 / np.where(f2 > 0, f2, 1.0), 0.0)
-    gx = (fy * sz - fz * sy) * inv
-    gy = (fz * sx - fx * sz) * inv
-    gz = (fx * sy - fy * sx) * inv
-    wc = curvature.corner_areas.T  # (3, m)
-    index = ft.ravel()
-    total = curvature.point_areas
-    inv_total = np.where(total > 0, 1.0 / np.where(total > 0, total, 1.0), 0.0)
-    return tuple(
-        np.bincount(index, weights=(wc * g).ravel(), minlength=n) * inv_total for g in (gx, gy, gz)
+    """Voronoi-weighted vertex gradient of a per-vertex field as three (n,) arrays (x, y, z)."""
+    return mesh._vertex_gradient_soa(
+        vertices, curvature.faces, field, curvature.corner_areas.T, curvature.point_areas
     )

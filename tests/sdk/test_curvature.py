@@ -6,7 +6,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from linestyle import curvature
+from linestyle import curvature, mesh
 from linestyle.testing import shapes
 
 R, r = 1.0, 0.3
@@ -65,6 +65,30 @@ def test_torus_curvature_derivatives(torus_case):
         assert np.median(np.abs(est.dcurv[:, i])) <= 0.3 * max_c, label
     if name.startswith("regular"):
         assert np.median(np.abs(est.dcurv[:, [0, 1, 3]])) <= 0.01 * max_c
+
+
+def test_dcurv_is_the_gradient_of_k1_k2_on_an_ellipsoid():
+    """All four derivatives, in their own (d1, d2) frame, against numerical gradients of k."""
+    s = shapes.icosphere(subdivisions=5)
+    v = s.vertices * np.array([1.0, 0.8, 0.6])
+    est = curvature.estimate(v, s.faces)
+    g1 = mesh.vertex_gradients(v, s.faces, est.k1, est.corner_areas)
+    g2 = mesh.vertex_gradients(v, s.faces, est.k2, est.corner_areas)
+    numeric = np.stack(
+        [
+            np.sum(g1 * est.d1, axis=1),
+            np.sum(g1 * est.d2, axis=1),
+            np.sum(g2 * est.d1, axis=1),
+            np.sum(g2 * est.d2, axis=1),
+        ],
+        axis=1,
+    )
+    distinct = np.abs(est.k1 - est.k2) > 0.2 * np.abs(est.k1).max()  # away from the umbilics
+    for i, label in enumerate("abcd"):
+        big = distinct & (np.abs(numeric[:, i]) > 0.3 * np.abs(numeric[distinct, i]).max())
+        assert big.sum() > 1000, label
+        rel = np.abs(est.dcurv[big, i] - numeric[big, i]) / np.abs(numeric[big, i])
+        assert np.median(rel) < 0.05, label
 
 
 @pytest.mark.parametrize("make", [shapes.icosphere, shapes.uv_sphere])

@@ -210,6 +210,24 @@ def test_dihedral_angles_boundary_is_nan():
     np.testing.assert_allclose(angle[topo.manifold], 0, atol=1e-12)
 
 
+def test_gradients_of_a_linear_field_are_exact(torus):
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=(30, 3))
+    f = np.array([[0, 1, 2], [2, 1, 3], [4, 5, 6], [7, 7, 8]])  # the last one degenerate
+    g = np.array([0.3, -1.0, 2.0])
+    field = v @ g
+    fg = mesh.face_gradients(v, f, field)
+    for i in range(3):  # the in-plane part of g
+        n = mesh.face_normals(v, f[i : i + 1])[0]
+        np.testing.assert_allclose(fg[i], g - np.dot(g, n) * n, atol=1e-12)
+    np.testing.assert_allclose(fg[3], 0)
+    # on a surface, the vertex gradient of the height z is the tangent part of e_z
+    s = shapes.icosphere(subdivisions=3)
+    vg = mesh.vertex_gradients(s.vertices, s.faces, s.vertices[:, 2])
+    expect = np.array([0, 0, 1.0]) - s.vertices[:, 2:3] * s.vertices
+    assert np.median(np.linalg.norm(vg - expect, axis=1)) < 0.01
+
+
 def test_inputs_are_checked():
     with pytest.raises(ValueError, match=r"\(n, 3\)"):
         mesh.face_normals(np.zeros((3, 2)), [[0, 1, 2]])

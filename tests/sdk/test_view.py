@@ -6,7 +6,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from linestyle import curvature, view
+from linestyle import curvature, mesh, view
 from linestyle.testing import shapes
 
 RHO = 2.0
@@ -89,8 +89,8 @@ def test_dwkr_is_the_derivative_of_kr_along_w(torus):
     direction = np.array([0.3, -0.5, 0.8])
     direction /= np.linalg.norm(direction)
     q = view.quantities_from(s.vertices, est, np.tile(direction, (len(s.vertices), 1)))
-    gx, gy, gz = view._vertex_gradient(s.vertices, est, q.kr)
-    numeric = gx * q.w[:, 0] + gy * q.w[:, 1] + gz * q.w[:, 2]
+    grad = mesh.vertex_gradients(s.vertices, s.faces, q.kr, est.corner_areas)
+    numeric = np.sum(grad * q.w, axis=1)
     strong = (np.abs(q.dwkr) > 0.2 * np.abs(q.dwkr).max()) & (np.abs(q.ndotv) > 0.3)
     assert strong.sum() > 500
     rel = np.abs(numeric - q.dwkr)[strong] / np.abs(q.dwkr[strong])
