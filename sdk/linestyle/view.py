@@ -83,6 +83,18 @@ class ViewQuantities:
     max_secant: float
 
     @property
+    def screen_t1(self) -> np.ndarray:
+        """t1 as a screen direction: ``P t1`` (t1 projected along ``view``) normalised, ``(n, 3)``.
+
+        Lies in the plane orthogonal to ``view``; project it with the camera for image space.
+        Zero where t1 is (numerically) along the view, i.e. on the contour.
+        """
+        t = self.t1 - np.sum(self.t1 * self.view, axis=1, keepdims=True) * self.view
+        length = np.linalg.norm(t, axis=1, keepdims=True)
+        ok = length > 1e-6
+        return np.where(ok, t / np.where(ok, length, 1.0), 0.0)
+
+    @property
     def sin_theta(self) -> np.ndarray:
         """``|w| = sin θ``, ``(n,)``."""
         w = self.w

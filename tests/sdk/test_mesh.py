@@ -35,6 +35,30 @@ def test_cube_is_outward_and_closed():
     assert len(mesh.boundary_edges(f)) == 0
 
 
+@pytest.mark.parametrize(
+    "make, volume",
+    [
+        (lambda: shapes.torus(1.0, 0.3, 60, 30), 2 * np.pi**2 * 0.3**2),
+        (
+            lambda: shapes.torus(1.0, 0.3, 60, 30, jitter=0.1, diagonal="alternate"),
+            2 * np.pi**2 * 0.09,
+        ),
+        (lambda: shapes.uv_sphere(2.0), 4 / 3 * np.pi * 8),
+        (lambda: shapes.icosphere(2.0, 3), 4 / 3 * np.pi * 8),
+        (lambda: shapes.superellipsoid((1.0, 0.8, 0.6), 1.0, 1.0), 4 / 3 * np.pi * 0.48),
+        (lambda: shapes.superellipsoid((1.0, 1.0, 1.0), 0.1, 0.1, 64, 128), 8.0),
+    ],
+)
+def test_analytic_shapes_are_closed_and_outward(make, volume):
+    s = make()
+    assert s.vertices.dtype == np.float64 and s.faces.dtype == np.int64
+    assert len(mesh.boundary_edges(s.faces)) == 0
+    assert (mesh.edge_topology(s.faces).edge_face_count == 2).all()
+    assert signed_volume(s.vertices, s.faces) == pytest.approx(volume, rel=0.03)
+    for values in s.params.values():
+        assert values.shape == (len(s.vertices),)
+
+
 def test_face_normals_and_areas_of_a_right_triangle():
     v = np.array([[0, 0, 0], [2, 0, 0], [0, 1, 0]], dtype=float)
     f = np.array([[0, 1, 2], [0, 2, 1]])

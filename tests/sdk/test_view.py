@@ -39,6 +39,13 @@ def test_sphere_from_a_known_eye(sphere):
     tilted = front & (cos < 0.98)
     np.testing.assert_allclose(np.abs(np.sum(q.t1 * w_hat, axis=1))[tilted], 1.0, atol=1e-6)
     np.testing.assert_allclose(np.sum(q.t1 * est.normals, axis=1), 0, atol=1e-9)
+    # its screen image is the image of ŵ: orthogonal to the view, in the plane of n and v
+    st = q.screen_t1
+    np.testing.assert_allclose(np.sum(st * q.view, axis=1), 0, atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(st[tilted], axis=1), 1.0, atol=1e-9)
+    np.testing.assert_allclose(
+        np.sum(st * np.cross(est.normals, q.view), axis=1)[tilted], 0, atol=1e-6
+    )
 
 
 def test_q1_is_clamped_finite_at_contours_and_behind(sphere):
