@@ -558,3 +558,39 @@ def test_cli_add_drawing_without_a_model_runtime(tmp_path, monkeypatch):
     assert err.count("\n") == 1
     rc, _, err = _cli("keyframes", "add", shot, "-f", 1)
     assert rc == 2 and "exactly one of --drawing" in err
+
+
+def test_a_host_loads_the_plugin_from_pxr_pluginpath_name(tmp_path):
+    """What docs/integration.md tells DCC users: no linestyle import, only PXR_PLUGINPATH_NAME."""
+    import os
+
+    shot = _shot(tmp_path)
+    side = save_keyframes(shot, Keyframes({2: [0.5, 0.25]}))
+    script = """
+        import json, sys
+        from pxr import Usd
+        stage = Usd.Stage.Open(sys.argv[1])
+        prim = stage.GetDefaultPrim()
+        print(json.dumps({
+            "has_api": prim.HasAPI("LineStyleAPI"),
+            "resolution": list(prim.GetAttribute("lineStyle:resolution").Get()),
+            "doc": prim.GetAttribute("lineStyle:keyframes:times").GetCustomDataByKey("userDocBrief"),
+            "linestyle": "linestyle" in sys.modules,
+        }))
+    """
+    env = dict(os.environ, PXR_PLUGINPATH_NAME=str(PLUGIN))
+    proc = subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(script), str(side)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out == {
+        "has_api": True,
+        "resolution": [256, 256],
+        "doc": "Keyframe time codes, increasing.",
+        "linestyle": False,
+    }

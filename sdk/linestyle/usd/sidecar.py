@@ -88,7 +88,7 @@ def is_sidecar(path: str | os.PathLike) -> bool:
     path = Path(os.fspath(path))
     if path.name.endswith(SIDECAR_SUFFIX):
         return True
-    if path.suffix not in (".usda", ".usd", ".usdc") or not path.is_file():
+    if path.suffix not in (".usda", ".usd") or not path.is_file():  # sidecars are text layers
         return False
     layer = _open_layer(path, quiet=True)
     return bool(layer is not None and layer.customLayerData.get(SIDECAR_MARKER))
@@ -116,11 +116,11 @@ def _open_layer(path: Path, quiet: bool = False):
     from pxr import Sdf, Tf
 
     try:
-        layer = Sdf.Layer.Find(str(path))
+        layer = Sdf.Layer.Find(os.path.abspath(path))
         if layer is not None and not layer.dirty:
             layer.Reload()
         if layer is None:
-            layer = Sdf.Layer.FindOrOpen(str(path))
+            layer = Sdf.Layer.FindOrOpen(os.path.abspath(path))
     except Tf.ErrorException as exc:
         if quiet:
             return None
@@ -152,7 +152,12 @@ def _shot_and_sidecar(shot, sidecar) -> tuple[Path, Path]:
                 f"{path}: sidecar sublayers no shot; delete it and add keyframes again"
             )
         return real_shot, path
-    return path, Path(os.fspath(sidecar)) if sidecar is not None else sidecar_path(path)
+    if sidecar is None:
+        return path, sidecar_path(path)
+    sidecar = Path(os.fspath(sidecar))
+    if sidecar.suffix not in (".usda", ".usd"):
+        raise KeyframeError(f"{sidecar}: a sidecar is a text layer; name it *.usda")
+    return path, sidecar
 
 
 # -- metadata ----------------------------------------------------------------------------------
@@ -295,8 +300,9 @@ def save_keyframes(
         raise KeyframeError(f"{side}: is the shot itself; give the sidecar another name")
     if z_dim is not None:
         keyframes.check_z_dim(z_dim)
-    codes = _shot_time_codes(shot, shot_path)
-    keyframes.check_range(codes[0], codes[-1], str(shot_path))
+    if len(keyframes):
+        codes = _shot_time_codes(shot, shot_path)
+        keyframes.check_range(codes[0], codes[-1], str(shot_path))
 
     shot_layer = _open_layer(shot_path)
     shot_ref = os.path.relpath(os.path.abspath(shot_path), os.path.abspath(side.parent))
@@ -313,11 +319,11 @@ def save_keyframes(
     else:
         if not side.parent.is_dir():
             raise OutputError(f"{side.parent}: folder does not exist; create it or pick another")
-        layer = Sdf.Layer.Find(str(side))
+        layer = Sdf.Layer.Find(os.path.abspath(side))
         if layer is not None:  # a cached layer whose file was deleted
             layer.Clear()
         else:
-            layer = Sdf.Layer.New(Sdf.FileFormat.FindByExtension("usda"), str(side.resolve()))
+            layer = Sdf.Layer.New(Sdf.FileFormat.FindByExtension("usda"), os.path.abspath(side))
         layer.subLayerPaths.append(shot_ref)
         layer.comment = (
             f"linestyle style keyframes for {shot_ref}. Written by `linestyle keyframes`; "
