@@ -40,17 +40,30 @@ class Table:
     notes: list[str] = field(default_factory=list)
 
 
-def median_time(fn: Callable[[], object], repeats: int, warmup: int = 1) -> tuple[float, object]:
-    """Median wall time of ``fn()`` in seconds over ``repeats`` calls, and the last result."""
+@dataclass
+class Timing:
+    """Medians over repeats of wall time and of this process's CPU time, in seconds."""
+
+    wall: float
+    cpu: float
+
+
+def median_time(fn: Callable[[], object], repeats: int, warmup: int = 1) -> tuple[Timing, object]:
+    """Median wall and CPU time of ``fn()`` over ``repeats`` calls, and the last result.
+
+    CPU time (``time.process_time``) is reported next to wall time because the benchmark machine
+    is shared: on a loaded machine wall time mostly measures the other jobs.
+    """
     result = None
     for _ in range(warmup):
         result = fn()
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         result = fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), result
+        wall.append(time.perf_counter() - start)
+        cpu.append(time.process_time() - start_cpu)
+    return Timing(statistics.median(wall), statistics.median(cpu)), result
 
 
 def _cell(value) -> str:
@@ -141,26 +154,47 @@ def bench_curvature(repeats: int) -> list[Table]:
     from linestyle.testing import shapes
 
     speed = Table(
-        "curvature + derivatives (ms, median)",
-        ["mesh", "vertices", "ours", "igl", "igl / ours", "rigid reuse"],
+        "curvature + derivatives (ms, median; wall / cpu)",
+        [
+            "mesh",
+            "vertices",
+            "ours",
+            "igl",
+            "igl / ours",
+            "ours cpu",
+            "igl cpu",
+            "cpu ratio",
+            "rigid reuse",
+        ],
     )
     for case in cases():
-        t_ours, _ = median_time(lambda c=case: curvature.estimate(c.vertices, c.faces), repeats)
-        t_igl, _ = median_time(
+        ours, _ = median_time(lambda c=case: curvature.estimate(c.vertices, c.faces), repeats)
+        peer, _ = median_time(
             lambda c=case: igl_curvature(c.vertices, c.faces), max(3, repeats // 3)
         )
         reuse = "-"
         if case.frame is not None and case.frame.rigid is not None:
             curvature.of_frame(case.frame, case.cache)  # fill the cache with the rest pose
             t_reuse, _ = median_time(lambda c=case: curvature.of_frame(c.frame, c.cache), repeats)
-            reuse = t_reuse * 1e3
+            reuse = t_reuse.wall * 1e3
         speed.rows.append(
-            [case.name, len(case.vertices), t_ours * 1e3, t_igl * 1e3, t_igl / t_ours, reuse]
+            [
+                case.name,
+                len(case.vertices),
+                ours.wall * 1e3,
+                peer.wall * 1e3,
+                peer.wall / ours.wall,
+                ours.cpu * 1e3,
+                peer.cpu * 1e3,
+                peer.cpu / ours.cpu,
+                reuse,
+            ]
         )
     speed.notes.append(
         "target: torus/teapot (20k) <= 100 ms and igl/ours >= 3; 'rigid reuse' = of_frame on a "
         "turntable frame with the rest pose cached (transform only)"
     )
+    speed.notes.append(f"machine load average at the end: {_load()}")
 
     pct = lambda x: f"{100 * x:.3f} %"  # noqa: E731
     accuracy = Table(
@@ -199,16 +233,27 @@ def bench_view(repeats: int) -> list[Table]:
     """Per-view quantities (ndotv, kr, dwkr, q1, t1, Dt1q1) for one camera."""
     from linestyle import curvature, view
 
-    table = Table("per-view quantities (ms, median)", ["mesh", "vertices", "quantities_from"])
+    table = Table(
+        "per-view quantities (ms, median)", ["mesh", "vertices", "quantities_from", "cpu"]
+    )
     for case in cases():
         est = curvature.estimate(case.vertices, case.faces)
         vv = view.view_vectors_from_eye(case.vertices, case.eye)
         t, _ = median_time(
             lambda c=case, e=est, v=vv: view.quantities_from(c.vertices, e, v), repeats
         )
-        table.rows.append([case.name, len(case.vertices), t * 1e3])
+        table.rows.append([case.name, len(case.vertices), t.wall * 1e3, t.cpu * 1e3])
     table.notes.append("target: <= 15 ms at 20k vertices")
     return [table]
+
+
+def _load() -> str:
+    try:
+        import os
+
+        return " ".join(f"{x:.1f}" for x in os.getloadavg())
+    except (OSError, AttributeError):
+        return "unknown"
 
 
 BENCHES: list[Callable[[int], list[Table]]] = [bench_curvature, bench_view]
