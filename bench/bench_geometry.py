@@ -211,16 +211,17 @@ def bench_curvature(repeats: int) -> list[Table]:
     for label, jitter in (("regular", 0.0), ("jittered 10%", 0.1)):
         s = shapes.torus(1.0, 0.3, 200, 100, jitter=jitter, seed=3)
         theta = s.params["theta"]
-        est = curvature.estimate(s.vertices, s.faces)
         ref = shapes.torus_curvature(theta, s.params["phi"], 1.0, 0.3)
         big = np.abs(ref["c"]) >= 0.25 * np.abs(ref["c"]).max()
-        sign = np.sign(np.sum(est.d1 * ref["d1"], axis=1))
-        c_err = np.median(
-            np.abs(est.dcurv[big, 2] * sign[big] - ref["c"][big]) / np.abs(ref["c"][big])
-        )
-        abd = np.median(np.abs(est.dcurv[:, [0, 1, 3]]), axis=0).max() / np.abs(ref["c"]).max()
-        e1, e2 = torus_errors(est.k1, est.k2, theta)
-        accuracy.rows.append([label, "ours", pct(e1), pct(e2), pct(c_err), pct(abd)])
+        for method, smooth in (("ours", 0), ("ours smooth=2", 2)):
+            est = curvature.estimate(s.vertices, s.faces, smooth=smooth)
+            sign = np.sign(np.sum(est.d1 * ref["d1"], axis=1))
+            c_err = np.median(
+                np.abs(est.dcurv[big, 2] * sign[big] - ref["c"][big]) / np.abs(ref["c"][big])
+            )
+            abd = np.median(np.abs(est.dcurv[:, [0, 1, 3]]), axis=0).max() / np.abs(ref["c"]).max()
+            e1, e2 = torus_errors(est.k1, est.k2, theta)
+            accuracy.rows.append([label, method, pct(e1), pct(e2), pct(c_err), pct(abd)])
         e1, e2 = torus_errors(*igl_curvature(s.vertices, s.faces), theta)
         accuracy.rows.append([label, "igl", pct(e1), pct(e2), "-", "-"])
     accuracy.notes.append(

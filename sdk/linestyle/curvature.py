@@ -185,6 +185,7 @@ def estimate(
     faces: np.ndarray,
     *,
     normal_weighting: str = "max",
+    smooth: int = 0,
 ) -> Curvature:
     """Estimate curvatures and their derivatives at the vertices of a triangle mesh.
 
@@ -195,6 +196,12 @@ def estimate(
         Counter-clockwise seen from outside (outward normals, convex positive).
     normal_weighting : {"max", "angle", "area"}
         How vertex normals average face normals (:func:`linestyle.mesh.vertex_normals`).
+    smooth : int
+        Passes of area-weighted 1-ring averaging of the curvature tensor before the principal
+        frame and the derivatives are computed (0: the plain estimator). Tensors are moved between
+        vertex and face frames by the estimator's own rotations, so smoothing is frame-independent
+        and keeps a sphere exactly umbilic. It trades resolution for noise on irregular or scanned
+        meshes; derivatives, which amplify noise, benefit most.
 
     Returns
     -------
@@ -328,6 +335,10 @@ def estimate(
     ve = scatter(fe_w * cc_b + two_f_cs + fg_w * ss_b) * inv_wsum
     vf = scatter((fg_w - fe_w) * cs_b + ff_w * (cc_b - ss_b)) * inv_wsum
     vg = scatter(fe_w * ss_b - two_f_cs + fg_w * cc_b) * inv_wsum
+    if smooth:
+        ve, vf, vg = _smooth_tensor(
+            ve, vf, vg, cc_b - ss_b, 2.0 * cs_b, ft, wc, inv_wsum, int(smooth)
+        )
 
     # -- closed-form 2x2 symmetric eigen decomposition --
     half_sum = 0.5 * (ve + vg)
@@ -412,6 +423,35 @@ def _feature_size(k1, point_areas, vertices, edge_length) -> float:
     typical = float(np.median(k)) if k.size else 0.0
     size = 1.0 / typical if typical > 0 else diag
     return float(min(max(size, edge_length), max(diag, edge_length)))
+
+
+def _smooth_tensor(ve, vf, vg, cos2b, sin2b, ft, wc, inv_wsum, passes):
+    """Area-weighted 1-ring averaging of per-vertex tangent tensors [[e, f], [f, g]].
+
+    A tensor is its mean curvature H = (e + g) / 2 (frame-free) plus the frequency-2 part
+    Q = (e - g) / 2 + i f, which turns by e^{2iβ} when moved into a face frame along the same
+    minimal rotation as the estimator uses (β per corner). Each pass averages the three corner
+    tensors of every face in the face frame and takes the corner-area-weighted mean of those
+    face tensors back in every vertex frame, so there is no shrinkage from projecting tilted
+    tensors (a sphere stays exactly umbilic).
+    """
+    n = len(ve)
+    index = ft.ravel()
+    h = 0.5 * (ve + vg)
+    qr = 0.5 * (ve - vg)
+    qi = vf
+    wcos, wsin = wc * cos2b, wc * sin2b
+    for _ in range(passes):
+        cqr, cqi = qr[ft], qi[ft]
+        # to face frames (multiply by e^{2iβ}) and average the three corners
+        fqr = (cqr * cos2b - cqi * sin2b).sum(axis=0) * (1.0 / 3.0)
+        fqi = (cqr * sin2b + cqi * cos2b).sum(axis=0) * (1.0 / 3.0)
+        fh = h[ft].sum(axis=0) * (1.0 / 3.0)
+        # back to vertex frames (multiply by e^{-2iβ}), weighted by corner areas
+        h = np.bincount(index, weights=(wc * fh).ravel(), minlength=n) * inv_wsum
+        qr = np.bincount(index, weights=(fqr * wcos + fqi * wsin).ravel(), minlength=n) * inv_wsum
+        qi = np.bincount(index, weights=(fqi * wcos - fqr * wsin).ravel(), minlength=n) * inv_wsum
+    return h + qr, qi, h - qr
 
 
 def _tangent_frame(nx, ny, nz):

@@ -181,6 +181,25 @@ def test_normal_weightings_all_work():
         assert np.median(np.abs(est.k1 - ref["k1"])) * r < 0.05, weighting
 
 
+def test_smoothing_trades_resolution_for_noise():
+    s = shapes.torus(R, r, 200, 100, jitter=0.3, seed=1)
+    ref = shapes.torus_curvature(s.params["theta"], s.params["phi"], R, r)
+    max_c = np.abs(ref["c"]).max()
+    plain = curvature.estimate(s.vertices, s.faces)
+    smoothed = curvature.estimate(s.vertices, s.faces, smooth=2)
+    noise = [
+        np.median(np.abs(e.dcurv[:, [0, 1, 3]]), axis=0).max() / max_c for e in (plain, smoothed)
+    ]
+    assert noise[1] < 0.5 * noise[0]
+    err = [np.median(np.abs(e.k1 - ref["k1"])) * r for e in (plain, smoothed)]
+    assert err[1] < err[0]
+    # on a sphere the smoothed tensor is still umbilic with the right radius
+    ico = shapes.icosphere(radius=2.0, subdivisions=3)
+    est = curvature.estimate(ico.vertices, ico.faces, smooth=3)
+    np.testing.assert_allclose(est.k1, 0.5, rtol=1e-2)
+    np.testing.assert_allclose(est.k2, 0.5, rtol=1e-2)
+
+
 def assert_same_curvature(a, b, rtol=1e-7):
     """Equal up to the arbitrary sign of d1 (which flips d2 and every entry of dcurv)."""
     atol = 1e-9 * np.abs(a.k1).max()
@@ -250,12 +269,14 @@ def test_of_frame_reuses_the_rest_pose(jittered_small):
     curvature.estimate = counting
     try:
         results = [curvature.of_frame(f, cache) for f in frames]
+        smoothed = [curvature.of_frame(f, cache, smooth=1) for f in frames]
     finally:
         curvature.estimate = original
-    assert len(calls) == 1 and len(cache) == 1
+    assert len(calls) == 2 and len(cache) == 2  # one rest pose per set of options
     assert next(iter(cache))[0] == "linestyle.curvature"
-    for f, got in zip(frames, results):
+    for f, got, got_smooth in zip(frames, results, smoothed):
         assert_same_curvature(got, curvature.estimate(f.vertices, f.faces))
+        assert_same_curvature(got_smooth, curvature.estimate(f.vertices, f.faces, smooth=1))
     deforming = SimpleNamespace(vertices=s.vertices * 1.1, faces=s.faces, rigid=None)
     assert_same_curvature(
         curvature.of_frame(deforming, cache), curvature.estimate(deforming.vertices, s.faces)
