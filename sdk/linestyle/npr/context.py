@@ -1,0 +1,71 @@
+"""Per-frame geometry shared by the line families: topology, curvature, view quantities, scales.
+
+Everything expensive is computed lazily and once per frame; what only depends on the topology (edge
+incidence) or on the rest pose (curvature of a rigid shot) is cached in ``seq.cache``.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from .. import mesh
+from .levels import Levels
+
+__all__ = ["FrameContext"]
+
+CACHE_NAME = "linestyle.npr"
+
+
+class FrameContext:
+    """Lazy per-frame inputs of the families.
+
+    Parameters
+    ----------
+    frame : linestyle.stage.Frame
+    levels : Levels of the sequence
+    cache : the sequence's cache dict (topology and curvature reuse)
+    """
+
+    def __init__(self, frame, levels: Levels, cache: dict | None = None):
+        self.frame = frame
+        self.levels = levels
+        self.cache = cache if cache is not None else {}
+        self.vertices = np.asarray(frame.vertices, dtype=np.float64)
+        self.faces = np.asarray(frame.faces, dtype=np.int64)
+
+    @functools.cached_property
+    def topology(self) -> mesh.EdgeTopology:
+        key = (CACHE_NAME, "topology", self.frame.topology_key)
+        topo = self.cache.get(key)
+        if topo is None:
+            topo = mesh.edge_topology(self.faces)
+            self.cache[key] = topo
+        return topo
+
+    @functools.cached_property
+    def curvature(self):
+        from .. import curvature
+
+        return curvature.of_frame(self.frame, self.cache)
+
+    @functools.cached_property
+    def view(self):
+        from .. import view
+
+        return view.quantities(self.frame, self.curvature)
+
+    @functools.cached_property
+    def ndotv(self) -> np.ndarray:
+        """n·v per vertex (from the curvature's vertex normals, as the view quantities)."""
+        if "view" in self.__dict__:
+            return self.view.ndotv
+        normals = self.curvature.normals
+        v = self.frame.camera.view_vectors(self.vertices)
+        return np.einsum("ij,ij->i", normals, v)
+
+    @functools.cached_property
+    def dihedral(self) -> np.ndarray:
+        """Signed dihedral angle per edge, radians (NaN on boundary / non-manifold edges)."""
+        return mesh.dihedral_angles(self.vertices, self.faces, self.topology)

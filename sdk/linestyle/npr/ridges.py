@@ -1,0 +1,61 @@
+"""Ridges and valleys (Ohtake, Belyaev, Seidel 2004).
+
+A ridge is where the larger-magnitude principal curvature k1 > 0 has a maximum along its own line of
+curvature: ``e = ∂k1/∂d1 = 0`` with e decreasing along d1; a valley is the same for a minimum of
+k1 < 0 (a ridge of −k1). The principal direction d1 has no sign, so per face d1 is oriented like the
+face's first corner and e negated at the corners that were flipped before interpolating (§3); the
+extremum test uses the face gradient of the oriented e against the face's mean oriented d1.
+Strength is the anisotropy ``(±k1 − |k2|)`` in units of the curvature scale, and runs must carry
+enough ``∫ strength κ ds`` (the paper's ridge-strength filter), see :mod:`linestyle.npr.levels`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .context import FrameContext
+from .curves import Curves, from_segments
+from .zero_crossings import corner_values, face_gradients, find_segments, orient_corners
+
+__all__ = ["ridges", "ridges_and_valleys", "valleys"]
+
+
+def _extrema(ctx: FrameContext, sign: float, family: str, signs=None) -> Curves:
+    curv = ctx.curvature
+    faces = ctx.faces
+    kappa = ctx.levels.kappa
+    k1 = sign * curv.k1
+    strength_v = (k1 - np.abs(curv.k2)) / kappa
+    strength_c = corner_values(strength_v, faces)
+    candidate = (strength_c > 0).any(axis=1)
+    if signs is None:
+        signs = orient_corners(curv.d1, faces)
+    e_c = corner_values(sign * curv.dcurv[:, 0], faces) * signs
+    segs = find_segments(e_c, ctx.topology.face_edges, candidate)
+    if len(segs) == 0:
+        return Curves.empty(family)
+    grad = face_gradients(ctx.vertices, faces, e_c, segs.face)
+    d1 = curv.d1[faces[segs.face]] * signs[segs.face][:, :, None]
+    direction = d1.sum(axis=1)
+    maximum = np.einsum("ij,ij->i", grad, direction) < 0
+    strength = segs.interpolate(strength_c)
+    keep = maximum & (strength > 0).any(axis=1)
+    segs, strength = segs.subset(keep), strength[keep]
+    ends = segs.points(ctx.vertices, faces)
+    weight = np.maximum(strength, 0.0) * kappa
+    return from_segments(family, segs, ends, strength=strength, weight=weight)
+
+
+def ridges(ctx: FrameContext, signs=None) -> Curves:
+    """Maxima of k1 > 0 along d1."""
+    return _extrema(ctx, 1.0, "ridges", signs)
+
+
+def valleys(ctx: FrameContext, signs=None) -> Curves:
+    """Minima of k1 < 0 along d1."""
+    return _extrema(ctx, -1.0, "valleys", signs)
+
+
+def ridges_and_valleys(ctx: FrameContext) -> tuple[Curves, Curves]:
+    signs = orient_corners(ctx.curvature.d1, ctx.faces)
+    return ridges(ctx, signs), valleys(ctx, signs)

@@ -1,0 +1,44 @@
+"""Suggestive contours (DeCarlo, Finkelstein, Rusinkiewicz, Santella 2003).
+
+Points where the radial curvature ``kr`` vanishes and grows towards the viewer: ``kr = 0`` with
+``Dw kr > 0`` (§3, definition 2). Following §4 the zero crossings of kr are found inside faces and kept
+where the derivative test, normalised by ``n·v`` as in the paper's implementation, exceeds a
+threshold, on front-facing surface only; the threshold (scaled by the feature size squared) and a
+minimum run length in feature sizes (:mod:`linestyle.npr.levels`) remove the unstable, speckled
+zero crossings of nearly flat or noisy regions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .context import FrameContext
+from .curves import Curves, from_segments
+from .zero_crossings import corner_values, find_segments
+
+__all__ = ["suggestive_contours"]
+
+
+def suggestive_contours(ctx: FrameContext) -> Curves:
+    view = ctx.view
+    faces = ctx.faces
+    kappa = ctx.levels.kappa
+    ndotv_c = corner_values(view.ndotv, faces)
+    # front-facing faces only (a corner may touch the contour)
+    front = (ndotv_c > 0).any(axis=1)
+    dwkr_c = corner_values(view.dwkr, faces)
+    # faces where the test cannot pass anywhere are skipped early
+    front &= (dwkr_c > 0).any(axis=1)
+    segs = find_segments(corner_values(view.kr, faces), ctx.topology.face_edges, front)
+    if len(segs) == 0:
+        return Curves.empty("suggestive")
+    ndotv_e = segs.interpolate(ndotv_c)
+    dwkr_e = segs.interpolate(dwkr_c)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        test = np.where(ndotv_e > 0, dwkr_e / ndotv_e, -np.inf) / (kappa * kappa)
+    keep = (test > 0).any(axis=1)
+    segs = segs.subset(keep)
+    test = test[keep]
+    ends = segs.points(ctx.vertices, faces)
+    weight = np.full(test.shape, kappa)
+    return from_segments("suggestive", segs, ends, strength=test, weight=weight)
