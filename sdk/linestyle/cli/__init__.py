@@ -84,22 +84,11 @@ def quiet(ctx: click.Context | None = None) -> bool:
     return False
 
 
-def progress(iterable, label: str, length: int | None = None):
-    """A click progress bar that honours ``--quiet`` (shows frames/s in its label)."""
-    if quiet():
-        return _Null(iterable)
-    return click.progressbar(iterable, label=label, length=length, show_pos=True, file=sys.stderr)
-
-
-class _Null:
-    def __init__(self, iterable):
-        self.iterable = iterable
-
-    def __enter__(self):
-        return self.iterable
-
-    def __exit__(self, *exc):
-        return False
+def progress(iterable=None, label: str = "", length: int | None = None):
+    """A click progress bar on stderr that honours ``--quiet``."""
+    return click.progressbar(
+        iterable, label=label, length=length, show_pos=True, hidden=quiet(), file=sys.stderr
+    )
 
 
 # Options shared by many sub-commands.

@@ -1,0 +1,3 @@
+from linestyle_training.cli import main
+
+main()
