@@ -116,7 +116,8 @@ def _cli(args, env_extra=None):
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(str(ROOT / p) for p in ("sdk", "training", "export"))
     env.update(env_extra or {})
-    return [sys.executable, "-m", "linestyle_training.cli", *args], env
+    code = "import sys; from linestyle_training.cli import main; sys.exit(main())"
+    return [sys.executable, "-c", code, *args], env
 
 
 def test_resume_after_a_kill_leaves_a_correct_duplicate_free_set(full, stage, tmp_path):

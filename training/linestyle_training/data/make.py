@@ -115,7 +115,8 @@ class NPRSource:
         from linestyle import npr
 
         maps = self.maker.maps(t)
-        layers = npr.layers(self.seq, t, self.size, renderer=self.renderer)
+        # One visibility buffer per frame, shared by the maps and the lines.
+        layers = npr.layers(self.seq, t, self.size, renderer=self.renderer, buffer=maps.visibility)
         return maps.data, maps.mask, layers
 
     def close(self) -> None:
