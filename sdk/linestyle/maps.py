@@ -569,12 +569,26 @@ def _label(image: np.ndarray, text: str) -> np.ndarray:
     return np.asarray(img)
 
 
-def channel_image(maps: GeometryMaps, channel: str) -> np.ndarray:
-    """One channel colour-mapped blue (low) → red (high), background white: (H, W, 3) uint8."""
+_LUT_SIZE = 1024
+
+
+def _lut() -> np.ndarray:
     from .imaging import colormap
 
+    if not hasattr(_lut, "table"):
+        _lut.table = colormap(np.linspace(0.0, 1.0, _LUT_SIZE, dtype=np.float32)[None], 0.0, 1.0)[0]
+    return _lut.table
+
+
+def channel_image(maps: GeometryMaps, channel: str) -> np.ndarray:
+    """One channel colour-mapped blue (low) → red (high), background white: (H, W, 3) uint8.
+
+    The ramp is :func:`linestyle.imaging.colormap`'s, tabulated (a table lookup is ~20× faster)."""
     lo, hi = PREVIEW_RANGES[channel]
-    return colormap(maps[channel], lo, hi, mask=maps.mask)
+    t = np.clip((maps[channel] - lo) * ((_LUT_SIZE - 1) / (hi - lo)), 0, _LUT_SIZE - 1)
+    out = _lut()[np.rint(np.nan_to_num(t)).astype(np.intp)]
+    out[~maps.mask] = 255
+    return out
 
 
 def preview(maps: GeometryMaps, columns: int = 3, labels: bool = True) -> np.ndarray:

@@ -138,13 +138,13 @@ def barycentrics(
     total = lam.sum(axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         if ortho:
-            depth = -np.einsum("ki,ki->k", weights, cam[faces[fid], :, 2])
+            depth = -np.einsum("ki,ki->k", weights, cam[faces[fid]][:, :, 2])
         else:
             depth = det / total
     bad = ~(np.all(np.isfinite(weights), axis=1) & np.isfinite(depth))
     if bad.any():  # an edge-on face through the eye: any point of it will do
         weights[bad] = 1.0 / 3.0
-        depth[bad] = -cam[faces[fid[bad]], :, 2].mean(axis=1)
+        depth[bad] = -cam[faces[fid[bad]]][:, :, 2].mean(axis=1)
     weights = np.clip(weights, 0.0, 1.0)
     weights /= weights.sum(axis=1, keepdims=True)
     # det = v0·(v1×v2) in camera space (eye at the origin) is the signed volume of the tetrahedron

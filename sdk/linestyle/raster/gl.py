@@ -1,12 +1,12 @@
-"""OpenGL face-id backend: an EGL (or OSMesa) context from pyrender's platform layer and a raw,
-single-sample framebuffer.
+"""OpenGL face-id backend: a headless EGL context (OSMesa through pyrender's platform layer) and a
+raw, single-sample framebuffer.
 
 pyrender's own renderer always draws into a 4× multisampled framebuffer and resolves it, which blends
 the colours of neighbouring faces on every edge pixel — a face id read back from it is wrong on edges
-(a probe saw 29 % wrong ids at 512²). So only pyrender's context creation is used here; the draw is
-our own: one indexed triangle list, a fragment shader that writes ``gl_PrimitiveID`` into a 32-bit
-integer colour buffer, a 32-bit float depth buffer, no multisampling, no face culling (open meshes
-show their inside).
+(a probe saw 29 % wrong ids at 512²). So the draw is our own: one indexed triangle list, a fragment
+shader that writes ``gl_PrimitiveID`` into a 32-bit integer colour buffer, a 32-bit float depth
+buffer, no multisampling, no face culling (open meshes show their inside). The EGL context is made
+the way pyrender's ``EGLPlatform`` makes it, without importing pyrender (2 s of trimesh and scipy).
 
 The context, program and buffers are created once per backend and reused across frames: the index
 buffer is re-uploaded only when the topology changes, the vertex buffer only when the vertices do
@@ -15,6 +15,7 @@ buffer is re-uploaded only when the topology changes, the vertex buffer only whe
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
 import threading
@@ -33,6 +34,9 @@ if (
     os.environ["PYOPENGL_PLATFORM"] = "egl"
 
 __all__ = ["GLBackend", "GLUnavailable"]
+
+# PyOpenGL announces at INFO level that its optional accelerator is missing; that is not news.
+logging.getLogger("OpenGL").setLevel(logging.WARNING)
 
 _VERTEX_SHADER = """
 #version 410 core
@@ -60,7 +64,7 @@ def _make_platform(width: int, height: int):
 
             platform = OSMesaPlatform(width, height)
         elif platform_name == "egl":
-            platform = _egl_platform_class()(width, height)
+            platform = _EGLContext()
         else:
             raise GLUnavailable(
                 f"PyOpenGL platform is {platform_name or 'the window system'!r}; the face-id "
@@ -74,32 +78,105 @@ def _make_platform(width: int, height: int):
     return platform
 
 
-def _egl_platform_class():
-    """pyrender's EGL platform, made safe for several contexts in one process.
+class _EGLContext:
+    """A surfaceless OpenGL 4.1 core context on the first EGL device (else the default display).
 
-    pyrender's ``delete_context`` calls ``eglTerminate`` on the display, which every context of the
-    process shares — closing one renderer would kill all others — and its ``make_uncurrent`` does
-    nothing, so a context stays bound to the thread that used it last.
+    The same steps as pyrender's ``EGLPlatform`` (whose import pulls in all of pyrender and trimesh,
+    ~2 s), with two fixes for several contexts in one process: ``delete_context`` does not
+    ``eglTerminate`` the display every context shares, and ``make_uncurrent`` really unbinds.
     """
-    from pyrender.platforms.egl import EGLPlatform
 
-    class _EGLPlatform(EGLPlatform):
-        def make_uncurrent(self):
-            from OpenGL.EGL import EGL_NO_CONTEXT, EGL_NO_SURFACE, eglMakeCurrent
+    def __init__(self):
+        self._display = None
+        self._context = None
 
-            if self._egl_display is not None:
-                eglMakeCurrent(self._egl_display, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT)
+    def init_context(self) -> None:
+        import ctypes
 
-        def delete_context(self):
-            from OpenGL.EGL import eglDestroyContext
+        import OpenGL.platform
+        from OpenGL import EGL
 
-            if self._egl_display is not None and self._egl_context is not None:
-                self.make_uncurrent()
-                eglDestroyContext(self._egl_display, self._egl_context)
-            self._egl_context = None
-            self._egl_display = None
+        plugin = OpenGL.platform.PlatformPlugin.by_name("egl")
+        if plugin is None:
+            raise GLUnavailable("PyOpenGL has no EGL platform plugin")
+        display = None
+        query = EGL.eglGetProcAddress("eglQueryDevicesEXT")
+        get_platform_display = EGL.eglGetProcAddress("eglGetPlatformDisplayEXT")
+        if query and get_platform_display:
+            from OpenGL._opaque import opaque_pointer_cls
 
-    return _EGLPlatform
+            device_t = opaque_pointer_cls("EGLDeviceEXT")
+            query_devices = ctypes.CFUNCTYPE(EGL.EGLBoolean)(query)
+            query_devices.argtypes = [
+                EGL.EGLint,
+                ctypes.POINTER(device_t),
+                ctypes.POINTER(EGL.EGLint),
+            ]
+            platform_display = ctypes.CFUNCTYPE(EGL.EGLDisplay)(get_platform_display)
+            count = EGL.EGLint()
+            devices = (device_t * 4)()
+            if query_devices(4, devices, ctypes.pointer(count)) and count.value > 0:
+                display = platform_display(0x313F, devices[0], None)  # EGL_PLATFORM_DEVICE_EXT
+        if not display:
+            display = EGL.eglGetDisplay(EGL.EGL_DEFAULT_DISPLAY)
+        major, minor = EGL.EGLint(), EGL.EGLint()
+        if not EGL.eglInitialize(display, ctypes.pointer(major), ctypes.pointer(minor)):
+            raise GLUnavailable("eglInitialize failed")
+        config_attributes = (EGL.EGLint * 5)(
+            EGL.EGL_SURFACE_TYPE,
+            EGL.EGL_PBUFFER_BIT,
+            EGL.EGL_RENDERABLE_TYPE,
+            EGL.EGL_OPENGL_BIT,
+            EGL.EGL_NONE,
+        )
+        configs = (EGL.EGLConfig * 1)()
+        n_configs = EGL.EGLint()
+        if not EGL.eglChooseConfig(
+            display, config_attributes, configs, 1, ctypes.pointer(n_configs)
+        ):
+            raise GLUnavailable("eglChooseConfig failed")
+        if n_configs.value < 1:
+            raise GLUnavailable("no EGL config with OpenGL support")
+        if not EGL.eglBindAPI(EGL.EGL_OPENGL_API):
+            raise GLUnavailable("eglBindAPI(OpenGL) failed")
+        context_attributes = (EGL.EGLint * 7)(
+            EGL.EGL_CONTEXT_MAJOR_VERSION,
+            4,
+            EGL.EGL_CONTEXT_MINOR_VERSION,
+            1,
+            EGL.EGL_CONTEXT_OPENGL_PROFILE_MASK,
+            EGL.EGL_CONTEXT_OPENGL_CORE_PROFILE_BIT,
+            EGL.EGL_NONE,
+        )
+        context = EGL.eglCreateContext(display, configs[0], EGL.EGL_NO_CONTEXT, context_attributes)
+        if not context:
+            raise GLUnavailable("eglCreateContext(OpenGL 4.1 core) failed")
+        self._display, self._context = display, context
+        self.make_current()
+
+    def make_current(self) -> None:
+        from OpenGL import EGL
+
+        if not EGL.eglMakeCurrent(
+            self._display, EGL.EGL_NO_SURFACE, EGL.EGL_NO_SURFACE, self._context
+        ):
+            raise GLUnavailable("eglMakeCurrent failed")
+
+    def make_uncurrent(self) -> None:
+        from OpenGL import EGL
+
+        if self._display is not None:
+            EGL.eglMakeCurrent(
+                self._display, EGL.EGL_NO_SURFACE, EGL.EGL_NO_SURFACE, EGL.EGL_NO_CONTEXT
+            )
+
+    def delete_context(self) -> None:
+        from OpenGL import EGL
+
+        if self._display is not None and self._context is not None:
+            self.make_uncurrent()
+            EGL.eglDestroyContext(self._display, self._context)
+        self._display = self._context = None
 
 
 class GLBackend:
