@@ -6,14 +6,16 @@ The estimator is Rusinkiewicz, "Estimating Curvatures and Their Derivatives on T
 1. Vertex normals (Max 1999 weights by default).
 2. Per face, the second fundamental form II = [[e, f], [f, g]] in a face frame (u_f, v_f) is the
    least-squares solution of ``II · (e·u_f, e·v_f) = (Δn·u_f, Δn·v_f)`` over the three edges e with the
-   difference Δn of the normals at their ends (paper §3, eq. 3).
+   difference Δn of the normals at their ends.
 3. Each face tensor is re-expressed in the frame of each of its vertices, after rotating the face frame
    onto the vertex's tangent plane (the minimal rotation taking n_f to n_v), and averaged with the mixed
-   Voronoi area of that corner as weight (§3.2). The 2×2 symmetric eigenproblem is solved in closed
-   form.
+   Voronoi area of that corner as weight. The 2×2 symmetric eigenproblem is solved in closed form.
 4. The same least squares on the differences of the vertex curvature tensors along the edges gives the
-   symmetric cubic C = (a, b, c, d) per face (§4), which is averaged into the vertices' principal
+   symmetric cubic C = (a, b, c, d) per face, which is averaged into the vertices' principal
    frames in the same way.
+
+``estimate(..., smooth=N)`` optionally averages the tensor over 1-rings N times (moving tensors
+between vertex and face frames with the same rotations) before step 4, for noisy meshes.
 
 Sign and order conventions (DESIGN §4): with outward normals, convex is positive; ``k1`` is the
 principal curvature of *larger magnitude* (ridges where k1 > 0, valleys where k1 < 0), ``d2 = n × d1``,
@@ -302,7 +304,7 @@ def estimate(
     eu_d = _cyclic_difference(eu, 1, 2)
     ev_d = _cyclic_difference(ev, 1, 2)
 
-    # -- per-face second fundamental form from normal differences (paper eq. 3) --
+    # -- per-face second fundamental form from normal differences (step 2) --
     cnx, cny, cnz = gather(nx), gather(ny), gather(nz)
     nuf = cnx * ufx + cny * ufy + cnz * ufz  # vertex normals in the face frame, (3, m)
     nvf = cnx * vfx + cny * vfy + cnz * vfz
