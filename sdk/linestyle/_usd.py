@@ -28,9 +28,12 @@ def ensure_plugins() -> bool:
     try:
         from pxr import Plug
 
-        plugins = Plug.Registry().RegisterPlugins(str(PLUGIN_DIR))
-        already = any(p.name == "linestyle" for p in Plug.Registry().GetAllPlugins())
-        _registered = bool(plugins) or already
+        from pxr import Usd
+
+        Plug.Registry().RegisterPlugins(str(PLUGIN_DIR))
+        # Registration succeeds even after pxr built its schema registry, but the schema then stays
+        # unknown (a DCC that initialised pxr first): ask the registry, not the plug-in system.
+        _registered = Usd.SchemaRegistry().FindAppliedAPIPrimDefinition("LineStyleAPI") is not None
     except Exception as exc:  # a host with its own pxr may refuse; the SDK works without it
         log.debug("linestyle USD plugin not registered: %s", exc)
         _registered = False
