@@ -119,6 +119,27 @@ def test_torus_radial_curvature_and_torsion_identities(torus):
     assert (np.abs(q.q1) >= np.abs(est.k1) * (1 - 1e-9)).all()
 
 
+def test_q1_t1_match_a_reference_svd(torus):
+    """The closed form against np.linalg.svd of Q = S (I + (sec θ - 1) ŵŵᵀ) built explicitly."""
+    s, est = torus
+    q = view.quantities_from(s.vertices, est, eye=[1.5, -2.0, 1.2], max_secant=8.0)
+    sec = 1.0 / np.maximum(np.abs(q.ndotv), 1.0 / 8.0)
+    w_hat = np.stack([q.u, q.v], axis=1)  # in the (d1, d2) basis
+    p_inv = np.eye(2) + (sec - 1.0)[:, None, None] * w_hat[:, :, None] * w_hat[:, None, :]
+    shape_op = np.zeros((len(q.q1), 2, 2))
+    shape_op[:, 0, 0], shape_op[:, 1, 1] = est.k1, est.k2
+    u_svd, sigma, vt = np.linalg.svd(shape_op @ p_inv)
+    np.testing.assert_allclose(np.abs(q.q1), sigma[:, 0], rtol=1e-9, atol=1e-12)
+    t = np.einsum("nij,nj->ni", p_inv, vt[:, 0])  # the surface direction imaged onto s1
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    t3 = t[:, :1] * est.d1 + t[:, 1:] * est.d2
+    distinct = sigma[:, 0] > sigma[:, 1] * (1 + 1e-6)
+    np.testing.assert_allclose(np.abs(np.sum(t3 * q.t1, axis=1))[distinct], 1.0, atol=1e-6)
+    normal_curv = est.k1 * t[:, 0] ** 2 + est.k2 * t[:, 1] ** 2
+    clear = distinct & (np.abs(normal_curv) > 1e-6)
+    np.testing.assert_array_equal(np.sign(q.q1[clear]), np.sign(normal_curv[clear]))
+
+
 def test_quantities_uses_the_frame_camera(torus):
     s, est = torus
     eye = np.array([0.5, 4.0, 2.0])
