@@ -35,6 +35,119 @@ def torus_case(request):
     return request.param, s, est, ref
 
 
+def _rotation_between(a, b):
+    """The minimal rotation matrix taking unit vector a to unit vector b (Rodrigues)."""
+    axis = np.cross(a, b)
+    sin, cos = np.linalg.norm(axis), float(np.dot(a, b))
+    if sin < 1e-15:
+        return np.eye(3)
+    k = axis / sin
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + sin * kx + (1 - cos) * kx @ kx
+
+
+def _cubic_tensor(a, b, c, d):
+    t = np.empty((2, 2, 2))
+    t[0, 0, 0], t[1, 1, 1] = a, d
+    t[0, 0, 1] = t[0, 1, 0] = t[1, 0, 0] = b
+    t[0, 1, 1] = t[1, 0, 1] = t[1, 1, 0] = c
+    return t
+
+
+def reference_estimate(vertices, faces):
+    """Rusinkiewicz 2004 written plainly: loops, lstsq, explicit rotation matrices, eigh."""
+    n = len(vertices)
+    normals = mesh.vertex_normals(vertices, faces, weighting="max")
+    weights = mesh.mixed_corner_areas(vertices, faces)
+    u_v, w_v = mesh.tangent_basis(normals)
+    frames, rotations = [], {}
+    tensor = np.zeros((n, 2, 2))
+    wsum = np.zeros(n)
+    for f, tri in enumerate(faces):
+        p = vertices[tri]
+        edges = [p[2] - p[1], p[0] - p[2], p[1] - p[0]]
+        nf = np.cross(edges[1], edges[2])
+        nf /= np.linalg.norm(nf)
+        uf = edges[0] / np.linalg.norm(edges[0])
+        vf = np.cross(nf, uf)
+        frames.append((uf, vf, nf))
+        rows, rhs = [], []
+        for k, e in enumerate(edges):
+            dn = normals[tri[(k + 2) % 3]] - normals[tri[(k + 1) % 3]]
+            eu, ev = e @ uf, e @ vf
+            rows += [[eu, ev, 0], [0, eu, ev]]
+            rhs += [dn @ uf, dn @ vf]
+        e2, f2, g2 = np.linalg.lstsq(np.array(rows), np.array(rhs), rcond=None)[0]
+        face_tensor = np.array([[e2, f2], [f2, g2]])
+        for k, i in enumerate(tri):
+            rot = _rotation_between(normals[i], nf)
+            rotations[f, k] = rot
+            m = np.array([[rot @ x @ uf, rot @ x @ vf] for x in (u_v[i], w_v[i])])
+            tensor[i] += weights[f, k] * m @ face_tensor @ m.T
+            wsum[i] += weights[f, k]
+    tensor /= wsum[:, None, None]
+    k1, k2 = np.zeros(n), np.zeros(n)
+    d1, d2 = np.zeros((n, 3)), np.zeros((n, 3))
+    for i in range(n):
+        values, vectors = np.linalg.eigh(tensor[i])
+        j = int(np.argmax(np.abs(values)))
+        k1[i], k2[i] = values[j], values[1 - j]
+        d1[i] = vectors[0, j] * u_v[i] + vectors[1, j] * w_v[i]
+        d2[i] = np.cross(normals[i], d1[i])
+    dcurv = np.zeros((n, 4))
+    for f, tri in enumerate(faces):
+        uf, vf, _ = frames[f]
+        p = vertices[tri]
+        edges = [p[2] - p[1], p[0] - p[2], p[1] - p[0]]
+        in_face, coords = [], []
+        for k, i in enumerate(tri):
+            rot = rotations[f, k]
+            m = np.array([[rot @ x @ uf, rot @ x @ vf] for x in (d1[i], d2[i])])
+            coords.append(m)
+            in_face.append(k1[i] * np.outer(m[0], m[0]) + k2[i] * np.outer(m[1], m[1]))
+        rows, rhs = [], []
+        for k, e in enumerate(edges):
+            diff = in_face[(k + 2) % 3] - in_face[(k + 1) % 3]
+            eu, ev = e @ uf, e @ vf
+            rows += [[eu, ev, 0, 0], [0, eu, ev, 0], [0, 0, eu, ev]]
+            rhs += [diff[0, 0], diff[0, 1], diff[1, 1]]
+        cubic = _cubic_tensor(*np.linalg.lstsq(np.array(rows), np.array(rhs), rcond=None)[0])
+        for k, i in enumerate(tri):
+            x, y = coords[k]
+            dcurv[i] += weights[f, k] * np.array(
+                [
+                    np.einsum("ijk,i,j,k->", cubic, *abc)
+                    for abc in ((x, x, x), (x, x, y), (x, y, y), (y, y, y))
+                ]
+            )
+    dcurv /= wsum[:, None]
+    return SimpleNamespace(
+        normals=normals, k1=k1, k2=k2, d1=d1, d2=d2, dcurv=dcurv, point_areas=wsum
+    )
+
+
+@pytest.mark.parametrize("case", ["jittered torus", "ellipsoid with a hole"])
+def test_fast_estimate_equals_the_plain_reference(case):
+    if case == "jittered torus":
+        s = shapes.torus(R, r, 24, 12, jitter=0.3, seed=2)
+        v, f = s.vertices, s.faces
+    else:
+        s = shapes.icosphere(subdivisions=2)
+        v = s.vertices * np.array([1.0, 0.7, 0.5])
+        f = s.faces[3:]  # open: boundary vertices
+    fast = curvature.estimate(v, f)
+    slow = reference_estimate(v, f)
+    np.testing.assert_allclose(fast.normals, slow.normals, atol=1e-12)
+    np.testing.assert_allclose(fast.k1, slow.k1, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(fast.k2, slow.k2, rtol=1e-9, atol=1e-12)
+    sign = np.sign(np.sum(fast.d1 * slow.d1, axis=1))
+    np.testing.assert_allclose(fast.d1, slow.d1 * sign[:, None], atol=1e-8)
+    np.testing.assert_allclose(fast.d2, slow.d2 * sign[:, None], atol=1e-8)
+    scale = np.abs(slow.dcurv).max()
+    np.testing.assert_allclose(fast.dcurv, slow.dcurv * sign[:, None], rtol=1e-6, atol=1e-7 * scale)
+    np.testing.assert_allclose(fast.point_areas, slow.point_areas, rtol=1e-12)
+
+
 def test_torus_principal_curvatures(torus_case):
     _, _, est, ref = torus_case
     assert np.median(np.abs(est.k1 - ref["k1"]) / np.abs(ref["k1"])) <= 0.02
