@@ -154,6 +154,37 @@ def test_resume_after_a_kill_leaves_a_correct_duplicate_free_set(full, stage, tm
     _assert_same_frames(_arrays(full), _arrays(out))
 
 
+def test_a_frame_written_but_not_recorded_is_redone_once(full, stage, tmp_path):
+    """A kill between a frame's rename and its record leaves an unrecorded file (and maybe a
+    temporary): the next run rewrites that frame, removes the temporary, records each frame once."""
+    import shutil
+
+    out = tmp_path / "copy"
+    shutil.copytree(full, out)
+    manifest = json.loads((out / "manifest.json").read_text())
+    dropped = manifest["frames"].pop(3)
+    manifest["complete"] = False
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    (out / "frames" / "turntable" / ".0004.npz.abc.tmp").write_bytes(b"half a frame")
+    calls = []
+    final = make.generate(
+        make.plan_dataset([stage], size=SIZE, source="synthetic"), out, progress=calls.append
+    )
+    assert len(calls) == 1 and final["complete"]
+    assert [e["file"] for e in final["frames"]].count(dropped["file"]) == 1
+    assert not list((out / "frames").rglob("*.tmp"))
+    _assert_same_frames(_arrays(full), _arrays(out))
+
+
+def test_a_second_concurrent_run_is_refused(full, stage):
+    import fcntl
+
+    with open(full / ".lock", "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(DatasetError, match="another `linestyle-train dataset` is writing"):
+            make.generate(make.plan_dataset([stage], size=SIZE, source="synthetic"), full)
+
+
 # -- acceptance: shards merged equal one full run ------------------------------------------------
 def test_two_shards_merged_equal_one_full_run(full, stage, tmp_path):
     plan = make.plan_dataset([stage], size=SIZE, source="synthetic")
@@ -282,3 +313,34 @@ def test_training_source_batches(full):
     val = source.validation_batch(2, "cpu")
     torch.testing.assert_close(val["maps_a"], source.validation_batch(2, "cpu")["maps_a"])
     assert source.provenance()["frames"] == 6
+
+
+# -- the real frame source (maps + NPR layers) ----------------------------------------------------
+def test_real_npr_frames_are_composed_from_the_frame_layers(tmp_path):
+    import linestyle as ls
+    from linestyle import npr
+    from linestyle.maps import MapMaker
+
+    stage = ROOT / "tests" / "data" / "robot_dance_baked.usdc"
+    out = tmp_path / "robot"
+    manifest = make.generate(make.plan_dataset([stage], size=SIZE, frames="0:1"), out)
+    assert manifest["complete"] and len(manifest["frames"]) == 2
+    shot = manifest["shots"]["robot_dance_baked"]
+    assert set(shot["sequence_keys"]) == {"normalisation", "npr_thresholds"}
+    assert shot["normalisation"]["scales"]["dwkr"] > 0 and shot["npr_thresholds"]["kappa"] > 0
+    data = lsd.open(out)
+    seq = ls.open_stage(stage)
+    maker = MapMaker(seq, SIZE, normalisation=shot["normalisation"])
+    for i, (_, t) in enumerate(data.frames):
+        maps = maker.maps(t)
+        layers = npr.layers(seq, t, SIZE, buffer=maps.visibility)
+        quantised = {k: np.rint(np.clip(v, 0, 1) * 255).astype(np.uint8) for k, v in layers.items()}
+        for label in ("sc0-rv0-ar0", "sc2-rv1-ar3", "sc3-rv3-ar3"):
+            np.testing.assert_array_equal(
+                data.drawing_uint8(i, label), lsd.compose(quantised, label)
+            )
+        stored, mask = data.maps(i)
+        np.testing.assert_array_equal(mask, maps.mask)
+        np.testing.assert_allclose(stored, maps.data, atol=4e-3, rtol=1e-3)  # float16 storage
+        assert data.drawing(i, "sc0-rv0-ar0").sum() >= data.drawing(i, "sc3-rv3-ar3").sum() > 0
+        assert data.drawing(i, "canny0").sum() > 0

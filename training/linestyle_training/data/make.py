@@ -52,7 +52,7 @@ from linestyle.dataset import (
     read_manifest,
     write_frame_file,
 )
-from linestyle.errors import DatasetError, StageError
+from linestyle.errors import DatasetError, OutputError, StageError
 from linestyle.imaging import atomic_write, to_uint8
 
 from .canny import CANNY_LEVELS, canny_drawings, shaded_image
@@ -340,15 +340,22 @@ def _work(task: tuple[str, float]) -> dict:
     maps, mask, layers = source.frame(t)
     drawings = make_frame(maps, mask, layers)
     rel = frame_filename(shot, t)
-    nbytes = write_frame_file(
-        Path(_STATE["out"]) / rel,
-        maps,
-        mask,
-        drawings,
-        LABELS,
-        layers={n: layers[n] for n in LAYER_NAMES} if config["keep_layers"] else None,
-        compresslevel=config["storage"]["compresslevel"],
-    )
+    path = Path(_STATE["out"]) / rel
+    try:
+        nbytes = write_frame_file(
+            path,
+            maps,
+            mask,
+            drawings,
+            LABELS,
+            layers={n: layers[n] for n in LAYER_NAMES} if config["keep_layers"] else None,
+            compresslevel=config["storage"]["compresslevel"],
+        )
+    except OSError as exc:
+        raise OutputError(
+            f"{path}: cannot write the frame ({exc.strerror or exc}); free space or fix "
+            "permissions, then rerun the same command to resume"
+        ) from None
     entry = {
         "shot": shot,
         "time": float(t),
@@ -441,10 +448,17 @@ def _remove_temporaries(out: Path) -> None:
 @contextlib.contextmanager
 def _lock(out: Path):
     """An exclusive lock on the output folder (a second concurrent run is refused)."""
-    import fcntl
-
-    out.mkdir(parents=True, exist_ok=True)
-    handle = open(out / ".lock", "w")
+    try:
+        import fcntl
+    except ImportError:  # Windows: no advisory locks; one run per folder is on the user
+        out.mkdir(parents=True, exist_ok=True)
+        yield
+        return
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        handle = open(out / ".lock", "w")
+    except OSError as exc:
+        raise OutputError(f"{out}: cannot write here ({exc.strerror}); choose another -o") from None
     try:
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -482,14 +496,31 @@ def generate(
         _remove_temporaries(out)
         mine = shard_frames(plan.frames, shard)
         order = {key: i for i, key in enumerate(plan.frames)}
-        old_shots = {}
+        old_shots: dict = {}
+        version = code_version()
+        resumed: list = []
         if (out / "manifest.json").is_file():
-            old_shots = read_manifest(out).get("shots", {})
+            old = read_manifest(out)
+            old_shots = old.get("shots", {})
+            resumed = list(old.get("resumed_with", []))
+            if old.get("code_version") and old["code_version"] != version:
+                log.warning(
+                    "%s: started with linestyle %s (git %s), resumed with %s (git %s); frames of "
+                    "both are mixed if the line extraction changed in between",
+                    out,
+                    old["code_version"].get("linestyle"),
+                    old["code_version"].get("git"),
+                    version["linestyle"],
+                    version["git"],
+                )
+                resumed.append(version)
+                version = old["code_version"]
         manifest = {
             "format": FORMAT,
             "format_version": FORMAT_VERSION,
             "config": plan.config,
-            "code_version": code_version(),
+            "code_version": version,
+            "resumed_with": resumed,
             "labels": list(LABELS),
             "layers": list(LAYER_NAMES),
             "channels": list(CHANNELS),
