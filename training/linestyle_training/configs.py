@@ -90,7 +90,7 @@ class Config:
     geometry_skips: str = "concat"  # maps re-injected at every generator resolution
     # ---- Discriminator D -----------------------------------------------------------------------
     d_channel_base: int = 4096  # channels at resolution r: min(base / r, max) (StyleGAN2 rule)
-    d_channel_max: int = 128
+    d_channel_max: int = 64
     d_condition: bool = True  # concatenate the geometry maps to D's input
     d_mbstd_group: int = 4  # minibatch-stddev group size (0: off)
     # ---- losses (paper eqs. 5-12); weight 0 switches a term off ------------------------------
@@ -105,7 +105,8 @@ class Config:
     sparsity_start: int = 300  # step where L_sparsity starts ramping in ("after ink appears")
     sparsity_ramp: int = 300  # steps of linear ramp to w_sparsity
     adv_start: int = 300  # step where the adversarial term (G and D) starts
-    adv_on_interp: bool = True  # also show D the in-between drawing I'_t
+    adv_on_interp: bool = False  # also show D the in-between drawing I'_t
+    interp_interval: int = 1  # L_interp / L_stroke every N steps (lazy, like R1; saves a G pass)
     interp_detach_codes: bool = (
         True  # z_t built from detached z_1, z_2 (never pulls styles together)
     )
@@ -164,8 +165,10 @@ class Config:
             )
         if any(k < 1 or k % 2 == 0 for k in self.pyramid_kernels):
             raise ConfigError(f"config {self.name!r}: pyramid_kernels must be odd sizes")
-        if self.z_dim < 1 or self.batch_size < 1 or self.r1_interval < 1:
-            raise ConfigError(f"config {self.name!r}: z_dim, batch_size, r1_interval must be >= 1")
+        if min(self.z_dim, self.batch_size, self.r1_interval, self.interp_interval) < 1:
+            raise ConfigError(
+                f"config {self.name!r}: z_dim, batch_size, r1_interval, interp_interval must be >= 1"
+            )
         if len(self.betas) != 2:
             raise ConfigError(f"config {self.name!r}: betas needs two values, got {self.betas}")
 
@@ -241,6 +244,7 @@ _PRESETS: dict[str, dict] = {
         d_channel_base=32768,
         d_channel_max=512,
         d_condition=False,
+        adv_on_interp=True,
         recon="l1",
         w_recon=1.0,
         w_percep=1.0,
