@@ -60,7 +60,7 @@ def min_length(size: tuple[int, int]) -> float:
     return MIN_LENGTH_256 * size[1] / 256.0
 
 
-def _check_lines(lines: Iterable[str]) -> tuple[str, ...]:
+def check_lines(lines: Iterable[str]) -> tuple[str, ...]:
     if isinstance(lines, str):
         lines = [p.strip() for p in lines.split(",") if p.strip()]
     out: list[str] = []
@@ -148,7 +148,8 @@ def extract(
         ``None`` keeps every line with its per-segment level so :meth:`LineSet.at_level` can mask
         it later
     renderer : visibility backend, "auto" | "gl" | "embree"
-    buffer : a ready :class:`linestyle.raster.VisibilityBuffer` of this frame and size (optional)
+    buffer : a ready :class:`linestyle.raster.VisibilityBuffer` of this frame and size, or its
+        ``(H, W)`` face-id image (optional; otherwise only face ids are rendered)
     """
     from ..imaging import parse_size
 
@@ -156,7 +157,7 @@ def extract(
         size = parse_size(size)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
-    families = _check_lines(lines)
+    families = check_lines(lines)
     if levels is not None:
         levels = {name: check_level(name, lev) for name, lev in levels.items()}
         for name in levels:
@@ -171,7 +172,7 @@ def extract(
     curves = family_curves(ctx, families)
     seg_levels = curve_levels(ctx, curves)
     if buffer is None:
-        buffer = rasterizer(seq, size, renderer).render(frame)
+        buffer = rasterizer(seq, size, renderer).face_ids(frame)
     result = visible_lines(curves, seg_levels, frame, size, buffer, min_length(size))
     if levels:
         selection = {name: 0 for name in result.families}
@@ -220,7 +221,7 @@ def layers(
     out = Layers()
     starts = lines.segment_starts()
     a, b = lines.points[starts], lines.points[starts + 1]
-    poly_of_seg = np.searchsorted(lines.offsets, starts, side="right") - 1
+    poly_of_seg = lines.segment_polyline()
     seg_family = lines.family[poly_of_seg]
     groups = {"contours": ("contours", "boundaries"), **_LAYER_FAMILIES}
     for prefix, fams in groups.items():

@@ -9,6 +9,7 @@ A level is therefore a mask over the lines of a family and never needs a second 
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
@@ -128,17 +129,29 @@ class LineSet:
 
     def segment_starts(self) -> np.ndarray:
         """Index of the first point of every segment, ``(k,)`` with ``k = p − c``."""
-        is_last = np.zeros(len(self.points), bool)
-        is_last[self.offsets[1:] - 1] = True
-        return np.flatnonzero(~is_last)
+        return self._segment_index[0]
+
+    def segment_polyline(self) -> np.ndarray:
+        """The polyline of every segment, ``(k,)``."""
+        return self._segment_index[1]
+
+    @functools.cached_property
+    def _segment_index(self) -> tuple[np.ndarray, np.ndarray]:
+        counts = np.diff(self.offsets) - 1
+        poly = np.repeat(np.arange(len(counts)), counts)
+        return np.arange(len(poly)) + poly, poly
 
     def length(self) -> np.ndarray:
         """Pixel length of every polyline, ``(c,)``."""
-        start = self.segment_starts()
-        d = self.points[start + 1] - self.points[start]
-        seg_len = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
-        poly = np.searchsorted(self.offsets, start, side="right") - 1
-        return np.bincount(poly, weights=seg_len, minlength=len(self))
+        return np.bincount(
+            self.segment_polyline(), weights=self._segment_length, minlength=len(self)
+        )
+
+    @functools.cached_property
+    def _segment_length(self) -> np.ndarray:
+        starts = self.segment_starts()
+        d = self.points[starts + 1] - self.points[starts]
+        return np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
 
     # -- selection ----------------------------------------------------------------------------
     def of(self, families: str | Iterable[str]) -> LineSet:
@@ -162,16 +175,15 @@ class LineSet:
         A segment is kept when its family is selected, its level is at least the family's selected
         level, and the run of such segments it belongs to is at least :attr:`min_length` px long.
         """
-        starts = self.segment_starts()
-        poly_of_seg = np.searchsorted(self.offsets, starts, side="right") - 1
-        seg_keep = np.zeros(len(starts), bool)
+        poly_of_seg = self.segment_polyline()
+        seg_family = self.family[poly_of_seg]
+        seg_keep = np.zeros(len(poly_of_seg), bool)
         for name, lev in levels.items():
             code = _check_family(name)
             lev = check_level(name, lev)
-            seg_keep |= (self.family == code)[poly_of_seg] & (self.level >= lev)
+            seg_keep |= (seg_family == code) & (self.level >= lev)
         if self.min_length > 0 and seg_keep.any():
-            d = self.points[starts + 1] - self.points[starts]
-            seg_len = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
+            seg_len = self._segment_length
             labels, n_runs = run_labels(self.offsets, self.closed, seg_keep)
             total = np.bincount(labels[seg_keep], weights=seg_len[seg_keep], minlength=n_runs)
             seg_keep[seg_keep] = total[labels[seg_keep]] >= self.min_length

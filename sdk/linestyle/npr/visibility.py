@@ -23,7 +23,7 @@ import numpy as np
 from .curves import Curves, segment_starts
 from .lineset import LineSet, family_code, split_runs
 
-__all__ = ["project_curves", "visible_lines", "visible_samples"]
+__all__ = ["FacePlanes", "project_curves", "visible_lines", "visible_samples"]
 
 BIAS_CONSTANT = 1.5  # pixels' worth of depth at any angle
 BIAS_SLOPE = 1.5  # times tan θ
@@ -83,9 +83,11 @@ def project_curves(
     if camera.orthographic:
         new_depth = depth[a] + (depth[b] - depth[a]) * frac
     else:
-        inv_a = 1.0 / np.maximum(depth[a], 1e-12)
-        inv_b = 1.0 / np.maximum(depth[b], 1e-12)
-        new_depth = 1.0 / (inv_a + (inv_b - inv_a) * frac)
+        # 1/z is linear in the image; a segment reaching behind the eye gets depth -1 (hidden)
+        behind = (depth[a] <= 0) | (depth[b] <= 0)
+        inv_a = 1.0 / np.where(behind, 1.0, depth[a])
+        inv_b = 1.0 / np.where(behind, 1.0, depth[b])
+        new_depth = np.where(behind, -1.0, 1.0 / (inv_a + (inv_b - inv_a) * frac))
     # interleave the last point of every polyline
     seg_counts = np.bincount(poly_of_seg, weights=pieces, minlength=n_poly).astype(np.int64)
     new_offsets = np.concatenate([[0], np.cumsum(seg_counts + 1)]).astype(np.int64)
@@ -104,55 +106,112 @@ def project_curves(
     return out_xy, out_depth, new_offsets, closed, family, out_face, out_level
 
 
-def _face_tangents(vertices: np.ndarray, faces: np.ndarray, camera) -> np.ndarray:
-    """tan θ per face (θ between the face normal and the view direction), clamped, ``(m,)``."""
-    p = vertices[faces]
-    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-    view = camera.view_vectors(p.mean(axis=1))
-    cos = np.abs(np.einsum("ij,ij->i", n, view))
-    sin = np.sqrt(np.maximum(1.0 - cos * cos, 0.0))
-    return np.minimum(sin / np.maximum(cos, 1e-6), MAX_TAN)
+class FacePlanes:
+    """Camera-space planes of all faces (unit normal ``n``, offset ``d = n · p0``), structure of
+    arrays, to evaluate the depth and slope of the surface seen through any pixel of the id buffer
+    without a full-image depth buffer."""
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, camera, size: tuple[int, int]):
+        view = camera.world_to_camera
+        cam = np.asarray(vertices, np.float64) @ view[:3, :3].T + view[:3, 3]
+        cx, cy, cz = (np.ascontiguousarray(cam[:, c]) for c in range(3))
+        f0, f1, f2 = (faces[:, k] for k in range(3))
+        ax, ay, az = cx[f1] - cx[f0], cy[f1] - cy[f0], cz[f1] - cz[f0]
+        bx, by, bz = cx[f2] - cx[f0], cy[f2] - cy[f0], cz[f2] - cz[f0]
+        nx, ny, nz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+        inv = 1.0 / np.maximum(np.sqrt(nx * nx + ny * ny + nz * nz), 1e-300)
+        self.nx, self.ny, self.nz = nx * inv, ny * inv, nz * inv
+        self.d = self.nx * cx[f0] + self.ny * cy[f0] + self.nz * cz[f0]
+        self.orthographic = bool(camera.orthographic)
+        left, right, bottom, top = camera.window(size)
+        width, height = size
+        self.xs = left + (np.arange(width) + 0.5) / width * (right - left)
+        self.ys = top - (np.arange(height) + 0.5) / height * (top - bottom)
+        self.pixel_size = (right - left) / width
+        self.near = (
+            max(float(camera.clipping_range[0]), 0.0) if not camera.orthographic else -np.inf
+        )
+        self._limit = None
+
+    def depth_limit(self, face_id: np.ndarray) -> np.ndarray:
+        """Per pixel (flat, row-major) the largest depth a sample may have and still be in front:
+        the seen plane's depth plus the slope-scaled bias; ``inf`` on background."""
+        key = id(face_id)
+        if self._limit is not None and self._limit[0] == key:
+            return self._limit[1]
+        height, width = face_id.shape
+        flat_ids = face_id.reshape(-1)
+        pixels = np.flatnonzero(flat_ids >= 0)
+        limit = np.full(height * width, np.inf)
+        depth, bias = self.depth_and_bias(flat_ids[pixels], pixels // width, pixels % width)
+        limit[pixels] = depth + bias
+        self._limit = (key, limit)
+        return limit
+
+    def depth_and_bias(self, ids: np.ndarray, rows: np.ndarray, cols: np.ndarray):
+        """View depth of the plane of face ``ids`` through pixel centres, and the slope-scaled
+        depth bias there (same shapes as the inputs)."""
+        X, Y = self.xs[cols], self.ys[rows]
+        nx, ny, nz, d = self.nx[ids], self.ny[ids], self.nz[ids], self.d[ids]
+        if self.orthographic:
+            dot = -nz  # n · (0, 0, -1)
+            safe = np.where(np.abs(dot) > 1e-12, dot, 1e-12)
+            depth = (nx * X + ny * Y - d) / -safe
+            cos = np.abs(dot)
+            scale = self.pixel_size
+        else:
+            dot = nx * X + ny * Y - nz  # n · q with q = (X, Y, -1)
+            safe = np.where(np.abs(dot) > 1e-12, dot, 1e-12)
+            depth = d / safe
+            cos = np.abs(dot) / np.sqrt(X * X + Y * Y + 1.0)
+            scale = self.pixel_size * np.abs(depth)
+        tan = np.minimum(np.sqrt(np.maximum(1.0 - cos * cos, 0.0)) / np.maximum(cos, 1e-6), MAX_TAN)
+        return depth, scale * (BIAS_CONSTANT + BIAS_SLOPE * tan)
 
 
 def visible_samples(
     xy: np.ndarray,  # (p, 2) pixel coordinates
     depth: np.ndarray,  # (p,)
     face: np.ndarray,  # (p,) face of every sample
-    buffer,  # linestyle.raster.VisibilityBuffer
+    face_id: np.ndarray,  # (H, W) id buffer, -1 on background
     faces: np.ndarray,  # (m, 3)
-    face_tan: np.ndarray,  # (m,) tan θ
-    pixel_size: float,  # pixel width at unit depth (perspective) or in scene units (ortho)
-    orthographic: bool = False,
+    planes: FacePlanes,
 ) -> np.ndarray:
     """Visibility ``(p,) bool`` of samples on faces (id test with 1-ring and 3×3, then depth)."""
-    height, width = buffer.face_id.shape
+    height, width = face_id.shape
     col = np.floor(xy[:, 0]).astype(np.int64)
     row = np.floor(xy[:, 1]).astype(np.int64)
-    inside = (col >= 0) & (col < width) & (row >= 0) & (row < height) & (depth > 0)
+    inside = (col >= 0) & (col < width) & (row >= 0) & (row < height) & (depth >= planes.near)
     visible = np.zeros(len(xy), bool)
     idx = np.flatnonzero(inside)
     if len(idx) == 0:
         return visible
     col, row, f = col[idx], row[idx], face[idx]
-    dc = np.array([-1, 0, 1, -1, 0, 1, -1, 0, 1])
-    dr = np.array([-1, -1, -1, 0, 0, 0, 1, 1, 1])
-    cc = np.clip(col[:, None] + dc, 0, width - 1)
-    rr = np.clip(row[:, None] + dr, 0, height - 1)
-    ids = buffer.face_id[rr, cc]  # (k, 9)
-    covered = ids >= 0
-    seen = faces[np.where(covered, ids, 0)]  # (k, 9, 3)
-    own = faces[f]  # (k, 3)
-    shares = (seen[:, :, :, None] == own[:, None, None, :]).any(axis=(2, 3)) & covered
-    ring_ok = shares.any(axis=1)
-    # depth test with a slope-scaled bias; background never occludes
-    zbuf = buffer.depth[rr, cc].astype(np.float64)
-    tan = face_tan[np.where(covered, ids, 0)]
-    scale = pixel_size if orthographic else pixel_size * zbuf
-    bias = scale * (BIAS_CONSTANT + BIAS_SLOPE * tan)
-    depth_ok = (~covered | (depth[idx][:, None] <= zbuf + bias)).any(axis=1)
-    visible[idx] = ring_ok | depth_ok
+    cc = np.clip(col[:, None] + _DC, 0, width - 1)
+    rr = np.clip(row[:, None] + _DR, 0, height - 1)
+    flat = rr * width + cc  # (k, 9)
+    # depth test first (a gather from the per-pixel threshold); background never occludes
+    limit = planes.depth_limit(face_id)
+    ok = (depth[idx][:, None] <= limit[flat]).any(axis=1)
+    # the id test (1-ring in the 3×3 window) for the samples the depth test rejects
+    rest = np.flatnonzero(~ok)
+    if len(rest):
+        ids = face_id.reshape(-1)[flat[rest]]  # (r, 9)
+        covered = ids >= 0
+        safe_ids = np.where(covered, ids, 0)
+        own = faces[f[rest]]  # (r, 3)
+        ring = np.zeros(len(rest), bool)
+        for c in range(3):
+            seen = faces[safe_ids, c]  # (r, 9)
+            hit = (seen[:, :, None] == own[:, None, :]).any(axis=2) & covered
+            ring |= hit.any(axis=1)
+        ok[rest] = ring
+    visible[idx] = ok
     return visible
+
+
+_DC = np.array([-1, 0, 1, -1, 0, 1, -1, 0, 1])
+_DR = np.array([-1, -1, -1, 0, 0, 0, 1, 1, 1])
 
 
 def visible_lines(
@@ -163,7 +222,11 @@ def visible_lines(
     buffer,
     min_length: float,
 ) -> LineSet:
-    """Project, resample and hide ``curves``; the visible pieces as a :class:`LineSet`."""
+    """Project, resample and hide ``curves``; the visible pieces as a :class:`LineSet`.
+
+    ``buffer`` is a :class:`linestyle.raster.VisibilityBuffer` or just its ``(H, W)`` face-id image:
+    depths are evaluated on the seen faces' planes where needed.
+    """
     xy, depth, offsets, closed, family, face, level = project_curves(
         curves, levels, frame.camera, size
     )
@@ -186,11 +249,8 @@ def visible_lines(
     point_face[starts] = face
     point_face[offsets[1:] - 1] = face[offsets[1:] - 1 - np.arange(1, n_poly + 1)]
     faces = np.asarray(frame.faces)
-    left, right, _, _ = frame.camera.window(size)
-    pixel_size = (right - left) / size[0]
-    face_tan = _face_tangents(np.asarray(frame.vertices), faces, frame.camera)
-    vis = visible_samples(
-        xy, depth, point_face, buffer, faces, face_tan, pixel_size, frame.camera.orthographic
-    )
+    face_id = buffer if isinstance(buffer, np.ndarray) else buffer.face_id
+    planes = FacePlanes(frame.vertices, faces, frame.camera, size)
+    vis = visible_samples(xy, depth, point_face, face_id, faces, planes)
     seg_keep = vis[starts] & vis[starts + 1] & (level >= 0)
     return split_runs(lines, seg_keep, min_length)

@@ -70,7 +70,10 @@ class Segments:
 
     def points(self, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
         """3D positions of both ends, ``(s, 2, 3)``."""
-        return self.interpolate(vertices[faces])
+        tri = faces[self.face]
+        base = vertices[tri[np.arange(len(tri)), self.corner]]
+        far = vertices[np.take_along_axis(tri, self.other, axis=1)]
+        return base[:, None] + self.t[..., None] * (far - base[:, None])
 
     def subset(self, keep: np.ndarray) -> Segments:
         return Segments(
@@ -92,10 +95,13 @@ def orient_corners(directions: np.ndarray, faces: np.ndarray) -> np.ndarray:
     themselves when testing which side of the crossing is a maximum.
     """
     d = np.asarray(directions, dtype=np.float64)
-    d0 = d[faces[:, 0]]
+    x, y, z = (np.ascontiguousarray(d[:, c]) for c in range(3))
+    f0 = faces[:, 0]
+    x0, y0, z0 = x[f0], y[f0], z[f0]
     signs = np.ones(faces.shape)
     for k in (1, 2):
-        dot = np.einsum("ij,ij->i", d[faces[:, k]], d0)
+        fk = faces[:, k]
+        dot = x[fk] * x0 + y[fk] * y0 + z[fk] * z0
         signs[:, k] = np.where(dot < 0.0, -1.0, 1.0)
     return signs
 
