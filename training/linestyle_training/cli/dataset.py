@@ -61,8 +61,9 @@ class _Bar:
     def update(self, n: int) -> None:
         self.done += n
         if self.bar is not None:
-            rate = (time.perf_counter() - self.started) / max(self.done, 1)
-            self.bar.label = f"{self.label} ({rate:.2f} s/frame)"
+            if sys.stderr.isatty():  # a log file would get one line per label change
+                rate = (time.perf_counter() - self.started) / max(self.done, 1)
+                self.bar.label = f"{self.label} ({rate:.2f} s/frame)"
             self.bar.update(n)
 
     def close(self) -> None:
