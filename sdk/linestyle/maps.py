@@ -270,40 +270,51 @@ def load_maps(path: str | os.PathLike) -> GeometryMaps:
 # --------------------------------------------------------------------------------------------------
 
 
-def _raw_channels(frame, vbuf, cache: dict | None) -> dict:
-    """Unnormalised per-covered-pixel quantities ``{channel: (k,)}`` in ``vbuf.pixels`` order."""
+def _raw_channels(frame, vbuf, cache: dict | None, curv=None, vq=None) -> dict:
+    """Unnormalised per-covered-pixel quantities ``{channel: (k,)}`` in ``vbuf.pixels`` order
+    (``curv`` / ``vq``: the frame's curvature and view quantities, if already computed)."""
     from . import curvature, view
+    from .raster.barycentric import pixel_plane_coordinates
 
     k = vbuf.pixels.size
     if k == 0:
         return {c: np.zeros(0) for c in CHANNELS}
-    curv = curvature.of_frame(frame, cache)
-    vq = view.quantities(frame, curv)
-    per_vertex = np.empty((len(frame.vertices), 6))
+    curv = curvature.of_frame(frame, cache) if curv is None else curv
+    vq = view.quantities(frame, curv) if vq is None else vq
+    per_vertex = np.empty((len(frame.vertices), 6), np.float32)
     per_vertex[:, :3] = curv.normals
     per_vertex[:, 3] = curv.k1
     per_vertex[:, 4] = vq.dwkr
     per_vertex[:, 5] = vq.q1
-    values = np.einsum("kj,kjc->kc", vbuf.weights, per_vertex[vbuf.corners])
+    values = vbuf.interpolate_covered(per_vertex)  # (k, 6) float32
 
-    # N·V per pixel: the interpolated normal against the view vector of the pixel's own point.
-    normal = values[:, :3]
-    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
+    # N·V per pixel: the interpolated normal against the view vector of the pixel's own point,
+    # which is the reversed ray through the pixel centre — computed in camera space.
     camera = frame.camera
+    # (Explicit component arithmetic: a BLAS matmul of (k, 3) by (3, 3) is slower and threads.)
+    rot = camera.world_to_camera[:3, :3]
+    wx, wy, wz = values[:, 0], values[:, 1], values[:, 2]
+    nx, ny, nz = (
+        np.float32(rot[i, 0]) * wx + np.float32(rot[i, 1]) * wy + np.float32(rot[i, 2]) * wz
+        for i in range(3)
+    )
+    length = np.sqrt(nx * nx + ny * ny + nz * nz)
     if camera.orthographic:
-        to_eye = np.broadcast_to(-camera.forward, normal.shape)
+        ndotv = nz / length
     else:
-        to_eye = camera.position - vbuf.covered_positions
-        to_eye = to_eye / np.maximum(np.linalg.norm(to_eye, axis=1, keepdims=True), 1e-300)
-    ndotv = np.einsum("kc,kc->k", normal, to_eye)
+        width = vbuf.size[0]
+        row, col = np.divmod(vbuf.pixels, width)
+        xs, ys = pixel_plane_coordinates(camera, vbuf.size)
+        qx, qy = xs.astype(np.float32)[col], ys.astype(np.float32)[row]
+        # to the eye: −(qx, qy, −1) / |q|
+        ndotv = (nz - nx * qx - ny * qy) / (length * np.sqrt(qx * qx + qy * qy + 1.0))
     # Two-sided: a visible face turned away from the camera shows its inside.
-    back = ~vbuf.front_facing.reshape(-1)[vbuf.pixels]
-    ndotv[back] = -ndotv[back]
+    ndotv = np.where(vbuf.front, ndotv, -ndotv)
 
     k1 = values[:, 3]
     return {
         "ndotv": ndotv,
-        "depth": vbuf.depth.reshape(-1)[vbuf.pixels].astype(np.float64),
+        "depth": vbuf.depths,
         "dwkr": values[:, 4],
         "k1_pos": np.maximum(k1, 0.0),
         "k1_neg": np.maximum(-k1, 0.0),

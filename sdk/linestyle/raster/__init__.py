@@ -46,7 +46,7 @@ class RasterError(LineStyleError):
 class VisibilityBuffer:
     """What each pixel centre sees.
 
-    Attributes
+    Attributes (the dense images are built on first access from the compact form)
     ----------
     face_id : (H, W) int64 index into ``faces`` of the visible face, −1 on background.
     barycentric : (H, W, 3) float32 weights of the face's corners (sum 1; 0 on background).
@@ -58,38 +58,64 @@ class VisibilityBuffer:
     backend : "gl" or "embree".
     time : the frame's time code.
     vertices, faces, camera : the frame's mesh and camera (for interpolation and hit points).
+
+    Compact form, over the k covered pixels in row-major order: ``pixels (k,)`` flat indices,
+    ``corners (k, 3)`` vertex ids of the seen face, ``weights (k, 3)`` float64 barycentrics,
+    ``depths (k,)`` float64 view depths, ``front (k,)`` bool.
     """
 
     face_id: np.ndarray
-    barycentric: np.ndarray
-    depth: np.ndarray
-    mask: np.ndarray
-    front_facing: np.ndarray
     size: tuple[int, int]
     backend: str
-    time: float = 0.0
-    vertices: np.ndarray = field(default=None, repr=False)
-    faces: np.ndarray = field(default=None, repr=False)
-    camera: object = field(default=None, repr=False)
-    # Compact covered-pixel form (row-major flat index, corner vertex ids, float64 weights).
-    pixels: np.ndarray = field(default=None, repr=False)
-    corners: np.ndarray = field(default=None, repr=False)
-    weights: np.ndarray = field(default=None, repr=False)
+    time: float
+    vertices: np.ndarray = field(repr=False)
+    faces: np.ndarray = field(repr=False)
+    camera: object = field(repr=False)
+    pixels: np.ndarray = field(repr=False)
+    corners: np.ndarray = field(repr=False)
+    weights: np.ndarray = field(repr=False)
+    depths: np.ndarray = field(repr=False)
+    front: np.ndarray = field(repr=False)
 
     @property
     def shape(self) -> tuple[int, int]:
         return self.face_id.shape
 
+    def _dense(self, values: np.ndarray, dtype, fill=0) -> np.ndarray:
+        height, width = self.shape
+        out = np.full((height * width,) + values.shape[1:], fill, dtype=dtype)
+        out[self.pixels] = values
+        return out.reshape((height, width) + values.shape[1:])
+
+    @functools.cached_property
+    def mask(self) -> np.ndarray:
+        return self.face_id >= 0
+
+    @functools.cached_property
+    def barycentric(self) -> np.ndarray:
+        return self._dense(self.weights, np.float32)
+
+    @functools.cached_property
+    def depth(self) -> np.ndarray:
+        return self._dense(self.depths, np.float32)
+
+    @functools.cached_property
+    def front_facing(self) -> np.ndarray:
+        return self._dense(self.front, bool, False)
+
     @property
     def coverage(self) -> float:
         """Fraction of pixels that see the mesh."""
-        return float(self.mask.mean())
+        return float(self.pixels.size / max(self.face_id.size, 1))
 
-    def interpolate(self, vertex_values: np.ndarray, fill: float = 0.0) -> np.ndarray:
-        """Interpolate per-vertex values over the image with the barycentrics.
+    @functools.cached_property
+    def _weights32(self) -> np.ndarray:
+        return np.ascontiguousarray(self.weights.T, dtype=np.float32)
 
-        ``vertex_values (n,)`` → ``(H, W)``; ``(n, k)`` → ``(H, W, k)``; float32 unless the input is
-        float64 (kept). Background pixels get ``fill``.
+    def interpolate_covered(self, vertex_values: np.ndarray) -> np.ndarray:
+        """Per-vertex values ``(n,)`` or ``(n, c)`` at the covered pixels: ``(k,)`` or ``(k, c)``.
+
+        float32 unless the input is float64 (then computed and returned in float64).
         """
         values = np.asarray(vertex_values)
         if values.shape[0] != len(self.vertices):
@@ -97,31 +123,35 @@ class VisibilityBuffer:
                 f"vertex_values has {values.shape[0]} rows but the mesh has {len(self.vertices)} "
                 "vertices"
             )
-        scalar = values.ndim == 1
-        if scalar:
-            values = values[:, None]
-        values = values.reshape(len(values), -1)
-        dtype = np.float64 if values.dtype == np.float64 else np.float32
-        height, width = self.shape
-        out = np.full((height * width, values.shape[1]), fill, dtype=dtype)
-        if self.pixels.size:
-            w = self.weights.astype(dtype, copy=False)
-            gathered = values[self.corners].astype(dtype, copy=False)  # (k, 3, c)
-            out[self.pixels] = np.einsum("kj,kjc->kc", w, gathered)
-        out = out.reshape(height, width, -1)
-        if scalar:
-            return out[..., 0]
-        return out.reshape((height, width) + np.asarray(vertex_values).shape[1:])
+        if values.dtype == np.float64:
+            w = self.weights.T
+        else:
+            values = values.astype(np.float32, copy=False)
+            w = self._weights32
+        shape = (slice(None),) + (None,) * (values.ndim - 1)
+        c = self.corners
+        out = w[0][shape] * values[c[:, 0]]
+        out += w[1][shape] * values[c[:, 1]]
+        out += w[2][shape] * values[c[:, 2]]
+        return out
+
+    def interpolate(self, vertex_values: np.ndarray, fill: float = 0.0) -> np.ndarray:
+        """Interpolate per-vertex values over the image with the barycentrics.
+
+        ``vertex_values (n,)`` → ``(H, W)``; ``(n, k…)`` → ``(H, W, k…)``; float32 unless the input
+        is float64 (kept). Background pixels get ``fill``.
+        """
+        covered = self.interpolate_covered(vertex_values)
+        return self._dense(covered, covered.dtype, fill)
 
     def position(self, fill: float = np.nan) -> np.ndarray:
         """(H, W, 3) float64 world-space hit points (``fill`` on background)."""
-        return self.interpolate(np.asarray(self.vertices, dtype=np.float64), fill=fill)
+        return self._dense(self.covered_positions, np.float64, fill)
 
     @functools.cached_property
     def covered_positions(self) -> np.ndarray:
         """(k, 3) float64 world hit points of the covered pixels, in ``pixels`` order."""
-        v = np.asarray(self.vertices, dtype=np.float64)
-        return np.einsum("kj,kjc->kc", self.weights, v[self.corners])
+        return self.interpolate_covered(np.asarray(self.vertices, dtype=np.float64))
 
 
 def _make_backend(renderer: str, size: tuple[int, int]):
@@ -211,27 +241,15 @@ class Rasterizer:
 
     def render(self, frame) -> VisibilityBuffer:
         """The :class:`VisibilityBuffer` of one :class:`~linestyle.stage.Frame`."""
-        width, height = self.size
         face_id = self.face_ids(frame)
         faces = np.asarray(frame.faces)
         pixels, fid, weights, depth, front = barycentrics(
             face_id, frame.vertices, faces, frame.camera, self.size, self._neighbours(frame)
         )
-        face_id = face_id.reshape(-1).copy()
-        face_id[pixels] = fid
-        face_id = face_id.reshape(height, width)
-        bary = np.zeros((height * width, 3), np.float32)
-        bary[pixels] = weights
-        depth_image = np.zeros(height * width, np.float32)
-        depth_image[pixels] = depth
-        front_facing = np.zeros(height * width, bool)
-        front_facing[pixels] = front
+        if pixels.size:
+            face_id.reshape(-1)[pixels] = fid  # the backends return a fresh array
         return VisibilityBuffer(
             face_id=face_id,
-            barycentric=bary.reshape(height, width, 3),
-            depth=depth_image.reshape(height, width),
-            mask=face_id >= 0,
-            front_facing=front_facing.reshape(height, width),
             size=self.size,
             backend=self.backend,
             time=float(frame.time),
@@ -241,6 +259,8 @@ class Rasterizer:
             pixels=pixels,
             corners=faces[fid],
             weights=weights,
+            depths=depth,
+            front=front,
         )
 
     __call__ = render

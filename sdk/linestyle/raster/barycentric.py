@@ -51,26 +51,40 @@ def face_neighbours(faces: np.ndarray) -> np.ndarray:
 
 def _camera_space(vertices: np.ndarray, camera) -> np.ndarray:
     view = camera.world_to_camera
-    return np.asarray(vertices, dtype=np.float64) @ view[:3, :3].T + view[:3, 3]
+    v = np.asarray(vertices, dtype=np.float64)
+    out = np.empty_like(v)
+    for i in range(3):  # explicit: BLAS on (n, 3) × (3, 3) is slower and spins threads
+        out[:, i] = view[i, 0] * v[:, 0] + view[i, 1] * v[:, 1] + view[i, 2] * v[:, 2] + view[i, 3]
+    return out
 
 
-def _solve(v: np.ndarray, q: np.ndarray, index: np.ndarray | None, orthographic: bool):
-    """Unnormalised barycentrics ``(k, 3)`` and the per-face ``det`` for corners ``v (u, 3, 3)``
-    (camera space; ``index (k,)`` maps pixels to rows of ``v``, None for one row per pixel)."""
+def _face_rows(v: np.ndarray, orthographic: bool) -> np.ndarray:
+    """``(10, u)``: the rows ``c0, c1, c2`` of the unnormalised inverse and ``det`` for camera-space
+    corners ``v (u, 3, 3)`` (structure of arrays: one contiguous row per component)."""
+    x0, y0, z0 = v[:, 0, 0], v[:, 0, 1], v[:, 0, 2]
+    x1, y1, z1 = v[:, 1, 0], v[:, 1, 1], v[:, 1, 2]
+    x2, y2, z2 = v[:, 2, 0], v[:, 2, 1], v[:, 2, 2]
     if orthographic:
-        v = v.copy()
-        v[:, :, 2] = 1.0
-    v0, v1, v2 = v[:, 0], v[:, 1], v[:, 2]
-    rows = np.stack([np.cross(v1, v2), np.cross(v2, v0), np.cross(v0, v1)], axis=1)  # (u, 3, 3)
-    det = np.einsum("ij,ij->i", v0, rows[:, 0])
-    if index is not None:
-        rows, det = rows[index], det[index]
-    return np.einsum("kij,kj->ki", rows, q), det
+        z0 = z1 = z2 = np.ones_like(x0)
+    out = np.empty((10, len(v)))
+    out[0], out[1], out[2] = y1 * z2 - z1 * y2, z1 * x2 - x1 * z2, x1 * y2 - y1 * x2  # v1 × v2
+    out[3], out[4], out[5] = y2 * z0 - z2 * y0, z2 * x0 - x2 * z0, x2 * y0 - y2 * x0  # v2 × v0
+    out[6], out[7], out[8] = y0 * z1 - z0 * y1, z0 * x1 - x0 * z1, x0 * y1 - y0 * x1  # v0 × v1
+    out[9] = x0 * out[0] + y0 * out[1] + z0 * out[2]
+    return out
+
+
+def _solve(rows: np.ndarray, qx: np.ndarray, qy: np.ndarray, qz: float):
+    """Unnormalised barycentrics ``(3, k)`` from per-pixel ``rows (10, k)`` and ray ``(qx, qy, qz)``."""
+    lam = np.empty((3, len(qx)))
+    for i in range(3):
+        lam[i] = rows[3 * i] * qx + rows[3 * i + 1] * qy + qz * rows[3 * i + 2]
+    return lam
 
 
 def _normalise(lam: np.ndarray) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
-        return lam / lam.sum(axis=1, keepdims=True)
+        return lam / (lam[0] + lam[1] + lam[2])
 
 
 def barycentrics(
@@ -105,53 +119,62 @@ def barycentrics(
         return pixels, pixels.copy(), np.zeros((0, 3)), np.zeros(0), np.zeros(0, bool)
     faces = np.asarray(faces)
     fid = flat[pixels]
-    xs, ys = pixel_plane_coordinates(camera, size)
-    q = np.empty((pixels.size, 3))
-    q[:, 0] = xs[pixels % width]
-    q[:, 1] = ys[pixels // width]
-    q[:, 2] = 1.0 if camera.orthographic else -1.0
     ortho = bool(camera.orthographic)
+    xs, ys = pixel_plane_coordinates(camera, size)
+    row, col = np.divmod(pixels, width)
+    qx, qy, qz = xs[col], ys[row], (1.0 if ortho else -1.0)
 
-    # Per-face rows of the (unnormalised) inverse, for the seen faces only.
-    used, inverse = np.unique(fid, return_inverse=True)
     cam = _camera_space(vertices, camera)
-    lam, det = _solve(cam[faces[used]], q, inverse, ortho)
+    if len(faces) <= pixels.size:  # rows for every face: cheaper than finding the seen ones
+        rows = _face_rows(cam[faces], ortho).take(fid, axis=1)
+    else:
+        used, inverse = np.unique(fid, return_inverse=True)
+        rows = _face_rows(cam[faces[used]], ortho).take(inverse, axis=1)
+    lam = _solve(rows, qx, qy, qz)
+    det = rows[9]
     weights = _normalise(lam)
 
     if neighbours is not None:
         for _ in range(2):
-            low = weights.min(axis=1)
+            low = np.minimum(np.minimum(weights[0], weights[1]), weights[2])
             outside = np.flatnonzero(~(low >= -1e-9))
             if outside.size == 0:
                 break
-            corner = np.argmin(np.nan_to_num(weights[outside], nan=-np.inf), axis=1)
+            w_out = np.nan_to_num(weights[:, outside], nan=-np.inf)
+            corner = np.argmin(w_out, axis=0)
             other = neighbours[fid[outside], corner]
             has = other >= 0
             outside, other = outside[has], other[has]
-            lam_o, det_o = _solve(cam[faces[other]], q[outside], None, ortho)
+            rows_o = _face_rows(cam[faces[other]], ortho)
+            lam_o = _solve(rows_o, qx[outside], qy[outside], qz)
             w_o = _normalise(lam_o)
-            better = w_o.min(axis=1) > low[outside]
+            better = w_o.min(axis=0) > low[outside]
             take = outside[better]
             fid[take] = other[better]
-            lam[take], det[take], weights[take] = lam_o[better], det_o[better], w_o[better]
+            lam[:, take], weights[:, take] = lam_o[:, better], w_o[:, better]
+            det = det.copy() if det.base is rows else det
+            det[take] = rows_o[9, better]
 
-    total = lam.sum(axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         if ortho:
-            depth = -np.einsum("ki,ki->k", weights, cam[faces[fid]][:, :, 2])
+            z = cam[:, 2][faces[fid]]  # (k, 3)
+            depth = -(weights[0] * z[:, 0] + weights[1] * z[:, 1] + weights[2] * z[:, 2])
         else:
-            depth = det / total
-    bad = ~(np.all(np.isfinite(weights), axis=1) & np.isfinite(depth))
+            depth = det / (lam[0] + lam[1] + lam[2])
+    bad = ~(np.isfinite(weights).all(axis=0) & np.isfinite(depth))
     if bad.any():  # an edge-on face through the eye: any point of it will do
-        weights[bad] = 1.0 / 3.0
-        depth[bad] = -cam[faces[fid[bad]]][:, :, 2].mean(axis=1)
-    weights = np.clip(weights, 0.0, 1.0)
-    weights /= weights.sum(axis=1, keepdims=True)
+        weights[:, bad] = 1.0 / 3.0
+        depth[bad] = -cam[:, 2][faces[fid[bad]]].mean(axis=1)
+    low = np.minimum(np.minimum(weights[0], weights[1]), weights[2])
+    off = np.flatnonzero((low < 0.0) | (weights.max(axis=0) > 1.0))
+    if off.size:
+        w = np.clip(weights[:, off], 0.0, 1.0)
+        weights[:, off] = w / w.sum(axis=0)
     # det = v0·(v1×v2) in camera space (eye at the origin) is the signed volume of the tetrahedron
     # (eye, v0, v1, v2): negative when the corners run counter-clockwise seen from the eye.
     # Orthographic: det is the signed screen area, positive when counter-clockwise.
     front = det > 0 if ortho else det < 0
-    return pixels, fid, weights, depth, front
+    return pixels, fid, np.ascontiguousarray(weights.T), depth, front
 
 
 def barycentrics_reference(

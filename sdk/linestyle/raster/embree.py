@@ -87,8 +87,8 @@ class EmbreeBackend:
                 self._scene_key = key
             # Rays into the rest frame: x_rest = Rᵀ (x − t).
             rot, shift = rigid.matrix[:3, :3], rigid.matrix[:3, 3]
-            origins = (origins - shift) @ rot
-            directions = directions @ rot
+            origins = _times(origins - shift, rot)
+            directions = _times(directions, rot)
         else:
             self._build(frame.vertices, frame.faces)
             self._scene_key = None
@@ -102,3 +102,13 @@ class EmbreeBackend:
     def close(self) -> None:
         self._scene = None
         self._scene_key = None
+
+
+def _times(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """``points @ matrix`` for (k, 3) × (3, 3), component-wise (BLAS is slower here and threads)."""
+    out = np.empty_like(points)
+    for j in range(3):
+        out[:, j] = (
+            points[:, 0] * matrix[0, j] + points[:, 1] * matrix[1, j] + points[:, 2] * matrix[2, j]
+        )
+    return out
