@@ -195,14 +195,20 @@ def turning_angles(samples: np.ndarray, span: int = DEFAULT_SPAN) -> np.ndarray:
     """
     xy = np.asarray(samples, dtype=np.float64)[..., :2]
     n = xy.shape[1]
-    idx = np.arange(n)
-    back = xy - xy[:, np.clip(idx - span, 0, n - 1)]
-    ahead = xy[:, np.clip(idx + span, 0, n - 1)] - xy
+    span = int(max(1, min(span, n - 1)))
+    # Edge-padded copies shifted by ±span: chords to the samples span steps back and ahead.
+    padded = np.concatenate(
+        [np.repeat(xy[:, :1], span, axis=1), xy, np.repeat(xy[:, -1:], span, axis=1)], axis=1
+    )
+    back = xy - padded[:, :n]
+    ahead = padded[:, 2 * span :] - xy
     cross = back[..., 0] * ahead[..., 1] - back[..., 1] * ahead[..., 0]
-    dot = (back * ahead).sum(-1)
+    dot = back[..., 0] * ahead[..., 0] + back[..., 1] * ahead[..., 1]
     tau = np.degrees(np.abs(np.arctan2(cross, dot)))
     # Where a chord has zero length (an end sample, a repeated point) there is no turning.
-    degenerate = (np.abs(back).sum(-1) == 0) | (np.abs(ahead).sum(-1) == 0)
+    degenerate = ((back[..., 0] == 0) & (back[..., 1] == 0)) | (
+        (ahead[..., 0] == 0) & (ahead[..., 1] == 0)
+    )
     return np.where(degenerate, 0.0, tau)
 
 
@@ -219,7 +225,9 @@ def curvature_parameter(samples: np.ndarray, span: int = DEFAULT_SPAN) -> np.nda
     trapezoid rule.
     """
     samples = np.asarray(samples, dtype=np.float64)
-    rate = parameter_rate(turning_angles(samples, span))
+    # Turning per segment, averaged over the window: smooth curves keep their fine-sampling τ,
+    # a corner is seen (at full strength) by all samples within span of it.
+    rate = parameter_rate(turning_angles(samples, span) / span)
     # A 5-sample running mean: the sigmoid is steep (2.2 per degree), and a rate that jumps where
     # |τ| crosses 3.5° puts a kink in x(t) that a cubic cannot follow (max error on a sine: 0.52 px
     # unsmoothed, 0.43 px smoothed; on a right angle 0.76 → 0.33 px).
@@ -286,7 +294,7 @@ def _local_basis(t: np.ndarray, n_control: int) -> tuple[np.ndarray, np.ndarray]
     span = np.minimum(x.astype(np.int64), n_spans - 1)
     u = x - span
     powers = np.stack([np.ones_like(u), u, u * u, u * u * u], axis=1)
-    values = np.einsum("mp,mpf->mf", powers, _span_polynomials(n_control)[span])
+    values = (powers[:, None, :] @ _span_polynomials(n_control)[span])[:, 0]
     return span, values
 
 

@@ -8,17 +8,20 @@ with a tablet can replace it: ``linestyle strokes sheet`` prints the generic lin
 
 Generic lines (:func:`generic_lines`)
     A turtle walks a program of straight runs (``line``), circular arcs (``arc``) and sharp turns
-    (``turn``). The programs cover the paper's variety: straight runs, gentle bows, arcs up to
-    300°, S-curves and waves, one to three sharp corners (L, V, Z, zigzag), hairpins, loops that
-    cross themselves, spirals, hooks and corner-plus-curve mixes. Each is scaled to an arc length of
-    60–160 px and given a random orientation. Thickness is a steady 2 px pen with slightly thinner
+    (``turn``). The 16 families cover the paper's variety: straight runs, gentle bows, arcs up to
+    300°, S-curves and waves, one to three sharp corners (L, V, Z, zigzag), U-turns and brackets,
+    hairpins, loops that cross themselves, closed circles, spirals, hooks and corner-plus-curve
+    mixes; curved families are squashed into elliptic shapes half of the time. Each line is scaled
+    to an arc length of 60–160 px and given a random orientation. Thickness is a steady 2 px pen with slightly thinner
     ends.
 
 Jaggy (:func:`jaggy`)
-    The line is redrawn as a zigzag: vertices alternate sides of the generic line at arc-length
-    steps of about 10 px (jittered ±25 %; one jag ≈ 20 px), each pushed out along the normal by 2.5–4 px (jittered),
-    so the line keeps its course but is made of short straight strokes meeting at sharp angles.
-    Sharp corners of the generic line are kept as vertices. Thin constant pen (1.2 px).
+    The line is redrawn as a zigzag: ten half-jags per line, at evenly spaced arc lengths (±8 %),
+    alternating sides of the generic line, each pushed out along the normal by 2.8–3.6 px, the first
+    one to the outside of the line's bend. The fixed count and the bend-relative phase put the jags
+    of similar lines in register — at any size, mirrored or reversed — which the paper notes is
+    what lets an average keep a feature (§3, Fig. 7); random phases would cancel. Sharp corners of
+    the generic line are kept as vertices. Thin constant pen (1.2 px).
 
 Brushy (:func:`brushy`)
     A soft round brush: the path is smoothed (Gaussian, σ = 2.5 px of arc length, ends pinned), and
@@ -47,7 +50,8 @@ __all__ = [
 ]
 
 DEFAULT_SEED = 2003
-N_DEFAULT_LINES = 120
+N_DEFAULT_LINES = 188
+JAGGY_STEPS = 10
 _STEP = 0.5  # turtle step in units of the unscaled program (≈ 0.5 % of a line)
 
 
@@ -112,6 +116,17 @@ def _program(kind: str, rng: np.random.Generator) -> list[tuple]:
             ("turn", sign * 90),
             ("line", u(30, 60)),
         ]
+    if kind == "bracket":
+        # Two corners turning the same way, any proportions: brackets, trapezoids, table legs.
+        return [
+            ("line", u(10, 50)),
+            ("turn", sign * u(60, 120)),
+            ("line", u(30, 100)),
+            ("turn", sign * u(60, 120)),
+            ("line", u(10, 50)),
+        ]
+    if kind == "closed":
+        return [("arc", 100.0, sign * u(330, 365))]
     if kind == "hairpin":
         return [("line", u(30, 60)), ("arc", u(15, 30), sign * 180), ("line", u(30, 60))]
     if kind == "loop":
@@ -152,7 +167,11 @@ _FAMILIES = (
     "hook",
     "corner_curve",
     "curve_corner_curve",
+    "bracket",
+    "closed",
 )
+# Families that are also drawn squashed (elliptic arcs, flattened waves) half of the time.
+_SQUASHABLE = ("bow", "arc", "s_curve", "wave", "closed", "hook")
 
 
 def _arclength(points: np.ndarray) -> np.ndarray:
@@ -171,16 +190,58 @@ def _decimate(points: np.ndarray, corner: np.ndarray, n: int) -> tuple[np.ndarra
     return points[keep], corner[keep]
 
 
+def _systematic_programs() -> list[tuple[str, list[tuple], float, float, float]]:
+    """The common primitives on a grid: (family, program, squash, chord angle, length px).
+
+    Arcs (the commonest contour lines) by sweep × aspect × orientation, and corners by angle ×
+    orientation, so that every drawing has some near neighbours; the amplification's 90° turns and
+    mirror complete the orientations.
+    """
+    grid = []
+    lengths = (70.0, 100.0, 130.0)
+    n = 0
+    for sweep in (30, 60, 90, 120, 150, 180, 210, 240, 270, 300):
+        for squash in (1.0, 0.55):
+            for orient in (0.0, 45.0):
+                grid.append(("arc", [("arc", 100.0, sweep)], squash, orient, lengths[n % 3]))
+                n += 1
+    for angle in (30, 60, 90, 120, 150):
+        for ratio in (1.0, 0.5):
+            for orient in (0.0, 45.0):
+                prog = [("line", 50.0), ("turn", 180 - angle), ("line", 50.0 * ratio)]
+                grid.append(("corner", prog, 1.0, orient, lengths[n % 3]))
+                n += 1
+    return grid
+
+
+N_SYSTEMATIC = 60
+
+
 def generic_lines(n_lines: int = N_DEFAULT_LINES, seed: int = DEFAULT_SEED) -> list[Stroke]:
-    """``n_lines`` varied generic lines, centred on the origin, arc length 60–160 px."""
+    """``n_lines`` varied generic lines, centred on the origin, arc length 60–160 px.
+
+    The first :data:`N_SYSTEMATIC` are the grid of :func:`_systematic_programs`; the rest cycle
+    through the random families.
+    """
     lines = []
+    grid = _systematic_programs()
     for i in range(n_lines):
         rng = np.random.default_rng([seed, i, 0])
-        kind = _FAMILIES[i % len(_FAMILIES)]
-        dense, corner = _turtle(_program(kind, rng))
-        length = rng.uniform(60.0, 160.0)
+        if i < len(grid):
+            kind, program, squash, orient, length = grid[i]
+            dense, corner = _turtle(program)
+            dense = dense * [1.0, squash]
+            # Turn the chord (first to last point) to the grid orientation.
+            chord = dense[-1] - dense[0]
+            angle = np.radians(orient) - np.arctan2(chord[1], chord[0])
+        else:
+            kind = _FAMILIES[(i - len(grid)) % len(_FAMILIES)]
+            dense, corner = _turtle(_program(kind, rng))
+            if kind in _SQUASHABLE and rng.random() < 0.5:
+                dense = dense * [1.0, rng.uniform(0.3, 0.8)]
+            length = rng.uniform(60.0, 160.0)
+            angle = rng.uniform(0.0, 2 * np.pi)
         dense = dense * (length / _arclength(dense)[-1])
-        angle = rng.uniform(0.0, 2 * np.pi)
         rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
         dense = (dense - dense.mean(axis=0)) @ rot.T
         pts, _ = _decimate(dense, corner, 64)
@@ -235,26 +296,36 @@ def _smooth(points: np.ndarray, s: np.ndarray, sigma: float) -> np.ndarray:
     return out
 
 
+def _bend_sign(points: np.ndarray) -> float:
+    """Sign of the line's total signed turning (+1 for a straight line)."""
+    d = np.diff(points, axis=0)
+    cross = d[:-1, 0] * d[1:, 1] - d[:-1, 1] * d[1:, 0]
+    total = np.degrees(np.arctan2(cross, (d[:-1] * d[1:]).sum(axis=1))).sum()
+    return 1.0 if abs(total) < 5.0 or total > 0 else -1.0
+
+
 def jaggy(stroke: Stroke, index: int, seed: int = DEFAULT_SEED) -> Stroke:
     """Redraw a line as a zigzag of short straight strokes (see module docstring)."""
     rng = np.random.default_rng([seed, index, 1])
     dense, s, corner = _dense(stroke)
     length = s[-1]
-    # Vertices every ≈ 10 px (half a jag), alternating sides of the line.
-    n_steps = max(int(round(length / 10.0)), 3)
-    steps = rng.uniform(0.75, 1.25, n_steps)
-    vertex_s = np.concatenate([[0.0], np.cumsum(steps) / steps.sum() * length])
-    vertex_s = np.union1d(vertex_s, s[corner])
+    # A fixed number of half-jags per line, evenly spaced (±8 %), first one to the outside of the
+    # bend: similar lines then have their jags in register, at any size, mirrored or reversed.
+    steps = rng.uniform(0.92, 1.08, JAGGY_STEPS)
+    jag_s = np.concatenate([[0.0], np.cumsum(steps) / steps.sum() * length])
+    side = np.where(np.arange(len(jag_s)) % 2 == 1, 1.0, -1.0) * -_bend_sign(stroke.points)
+    offset = side * rng.uniform(2.8, 3.6, len(jag_s))
+    offset[0] = offset[-1] = 0.0
+    # Sharp corners of the generic line stay where they are, as extra vertices.
+    corner_s = np.setdiff1d(s[corner], jag_s)
+    vertex_s = np.concatenate([jag_s, corner_s])
+    offset = np.concatenate([offset, np.zeros(len(corner_s))])
+    order = np.argsort(vertex_s, kind="stable")
+    vertex_s, offset = vertex_s[order], offset[order]
     normals = _normals(dense, 3.0, s)
     base = np.column_stack([np.interp(vertex_s, s, dense[:, c]) for c in range(2)])
     nrm = np.column_stack([np.interp(vertex_s, s, normals[:, c]) for c in range(2)])
     nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
-    amplitude = rng.uniform(2.5, 4.0, len(vertex_s))
-    side = np.where(np.arange(len(vertex_s)) % 2 == 0, 1.0, -1.0) * rng.choice([-1.0, 1.0])
-    offset = side * amplitude
-    is_corner = np.isin(vertex_s, s[corner])
-    offset[is_corner] = 0.0
-    offset[0] = offset[-1] = 0.0
     pts = base + offset[:, None] * nrm
     thickness = np.full(len(pts), 1.2)
     return Stroke(np.round(pts, 2), thickness, id=stroke.id, family=stroke.family)

@@ -169,7 +169,7 @@ class StyleTranslator:
         """
         vectors = np.asarray(vectors, dtype=np.float64)
         k = int(min(max(k, 1), len(self)))
-        n_cand = int(min(max(4 * k, 16), len(self)))
+        n_cand = int(min(max(2 * k + 4, 12), len(self)))
         index = self._index()
         mean, axes, tree = index
         proj_d, cand = tree.query((vectors - mean) @ axes, n_cand)
@@ -193,7 +193,7 @@ class StyleTranslator:
             centred = self.source_vectors - mean
             # Principal axes from the (D, D) scatter matrix: far cheaper than an SVD of (M, D).
             evals, evecs = np.linalg.eigh(centred.T @ centred)
-            axes = evecs[:, ::-1][:, : min(24, len(evals))].copy()
+            axes = evecs[:, ::-1][:, : min(16, len(evals))].copy()
             self._pca.append((mean, axes, cKDTree(centred @ axes)))
         return self._pca[0]
 
@@ -228,7 +228,7 @@ class StyleTranslator:
             idx, d2 = self.neighbours(vectors, k)
             basis = self.source_vectors[idx]  # (q, K, D)
             pinv = np.linalg.pinv(basis.transpose(0, 2, 1), rcond=rcond)  # (q, K, D)
-            x = np.einsum("qkd,qd->qk", pinv, vectors)
+            x = (pinv @ vectors[:, :, None])[..., 0]
             exact = d2[:, 0] <= 1e-18 * np.maximum((vectors**2).sum(1), 1e-300)
             x[exact] = 0.0
             x[exact, 0] = 1.0
@@ -242,7 +242,7 @@ class StyleTranslator:
         w = np.clip(1.0 - d2 / cutoff, 0.0, 1.0) ** 2
         basis = self.source_vectors[idx]  # (q, K', D)
         gram = basis @ basis.transpose(0, 2, 1)
-        rhs = np.einsum("qkd,qd->qk", basis, vectors)
+        rhs = (basis @ vectors[:, :, None])[..., 0]
         lam = soft * np.maximum((vectors**2).sum(1), 1e-12)
         ridge = lam[:, None] / np.maximum(w, 1e-12)
         diag = np.arange(n_cand)
@@ -280,7 +280,7 @@ class StyleTranslator:
         if k < 1:
             raise StrokeError(f"k must be at least 1; got {k}")
         idx, x = self.weights(vectors, k, soft, rcond)
-        return np.einsum("qk,qkd->qd", x, self.target_vectors[idx])
+        return (x[:, None, :] @ self.target_vectors[idx])[:, 0]
 
     def translate_controls(
         self,
