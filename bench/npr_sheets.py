@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 
 MODELS = {
-    "teapot": ("examples/shots/teapot_turntable.usdc", 6.0),
+    "teapot": ("examples/shots/teapot_turntable.usdc", 15.0),
     "bunny": ("tests/data/bunny_turntable.usdc", 6.0),
-    "spot": ("examples/shots/spot_turntable.usdc", 6.0),
+    "spot": ("examples/shots/spot_turntable.usdc", 14.0),
     "cesiumman": ("examples/shots/cesiumman_walk_baked.usdc", 12.0),
     "robot": ("examples/shots/robot_dance_skel.usdc", 20.0),
 }
@@ -102,7 +102,7 @@ def main() -> None:
     args = parser.parse_args()
     from linestyle.imaging import write_png
 
-    for name in args.model or ["teapot", "bunny", "spot", "cesiumman"]:
+    for name in args.model or ["teapot", "bunny", "spot", "cesiumman", "robot"]:
         path, frame = MODELS[name]
         frame = frame if args.frame is None else args.frame
         cells, labels, lines = sheet(path, frame, args.size)

@@ -28,8 +28,9 @@ class FrameContext:
     cache : the sequence's cache dict (topology and curvature reuse)
     """
 
-    def __init__(self, frame, levels: Levels, cache: dict | None = None):
+    def __init__(self, frame, levels: Levels, cache: dict | None = None, smooth: int = 0):
         self.frame = frame
+        self.smooth = int(smooth)
         self.levels = levels
         self.cache = cache if cache is not None else {}
         self.vertices = np.asarray(frame.vertices, dtype=np.float64)
@@ -48,6 +49,8 @@ class FrameContext:
     def curvature(self):
         from .. import curvature
 
+        if self.smooth:
+            return curvature.of_frame(self.frame, self.cache, smooth=self.smooth)
         return curvature.of_frame(self.frame, self.cache)
 
     @functools.cached_property

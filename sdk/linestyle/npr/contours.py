@@ -1,8 +1,15 @@
 """Contours (occluding contours: n·v = 0) and mesh boundaries.
 
-Contours are the zero set of the per-vertex ``n·v`` interpolated linearly inside the faces (DeCarlo
-et al. 2003 §2, "interpolated contours"), which gives smooth, connected loops instead of the jagged
-edge-based silhouette of a polygon mesh. Boundaries are the mesh edges with a single face.
+Contours are the zero set of ``n·v`` interpolated linearly inside the faces (DeCarlo et al. 2003 §2,
+"interpolated contours"), which gives smooth, connected loops instead of the jagged edge-based
+silhouette of a polygon mesh. Boundaries are the mesh edges with a single face.
+
+Hard-surface models need one more thing: a vertex normal averaged across a sharp edge (a box corner)
+makes n·v cross zero in the middle of flat faces and misses the real silhouette, the sharp edge
+itself. So, like "auto smooth" in a DCC, faces are grouped into smooth fans around every vertex that
+touches a *sharp* edge (dihedral angle above :data:`SHARP_DEGREES`), n·v is interpolated from the
+fans' normals per face corner, and sharp edges between a front- and a back-facing face are contour
+edges. Meshes without sharp edges are untouched.
 """
 
 from __future__ import annotations
@@ -13,15 +20,120 @@ from .context import FrameContext
 from .curves import Curves, from_edges, from_segments
 from .zero_crossings import corner_values, find_segments
 
-__all__ = ["boundaries", "contours"]
+__all__ = ["SHARP_DEGREES", "boundaries", "contours", "corner_normals"]
+
+SHARP_DEGREES = 60.0
+CACHE_NAME = "linestyle.npr.contours"
+
+
+def _sharp_edges(ctx: FrameContext) -> np.ndarray:
+    with np.errstate(invalid="ignore"):
+        return np.abs(ctx.dihedral) > np.radians(SHARP_DEGREES)
+
+
+def _fan_labels(ctx: FrameContext, sharp: np.ndarray) -> np.ndarray:
+    """Smooth-fan label of every face corner ``(m, 3)``: corners around a vertex joined across
+    its non-sharp manifold edges share a label."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    faces, topo = ctx.faces, ctx.topology
+    m = len(faces)
+    join = np.flatnonzero(topo.manifold & ~sharp)
+    f, g = topo.edge_faces[join, 0], topo.edge_faces[join, 1]
+    src, dst = [], []
+    for end in (0, 1):
+        v = topo.edges[join, end]
+        cf = np.argmax(faces[f] == v[:, None], axis=1)
+        cg = np.argmax(faces[g] == v[:, None], axis=1)
+        src.append(f * 3 + cf)
+        dst.append(g * 3 + cg)
+    src, dst = np.concatenate(src), np.concatenate(dst)
+    graph = coo_matrix((np.ones(len(src), np.int8), (src, dst)), shape=(3 * m, 3 * m))
+    _, labels = connected_components(graph, directed=False)
+    return labels.reshape(m, 3)
+
+
+def corner_normals(ctx: FrameContext) -> np.ndarray | None:
+    """Per-corner normals ``(m, 3, 3)`` split at sharp edges, or None when no edge is sharp."""
+    sharp = _sharp_edges(ctx)
+    if not sharp.any():
+        return None
+    rigid = getattr(ctx.frame, "rigid", None)
+    key = (CACHE_NAME, "fans", rigid.key if rigid is not None else None, ctx.frame.topology_key)
+    labels = ctx.cache.get(key) if rigid is not None else None
+    if labels is None:
+        labels = _fan_labels(ctx, sharp)
+        if rigid is not None:
+            ctx.cache[key] = labels
+    from .. import mesh
+
+    faces = ctx.faces
+    fn = mesh.face_normals(ctx.vertices, faces)
+    angles = mesh.corner_angles(ctx.vertices, faces)
+    n_labels = int(labels.max()) + 1
+    flat = labels.ravel()
+    summed = np.stack(
+        [
+            np.bincount(flat, weights=(angles * fn[:, c, None]).ravel(), minlength=n_labels)
+            for c in range(3)
+        ],
+        axis=1,
+    )
+    summed /= np.maximum(np.linalg.norm(summed, axis=1, keepdims=True), 1e-300)
+    normals = np.broadcast_to(ctx.curvature.normals[faces], (len(faces), 3, 3)).copy()
+    # only vertices that touch a sharp edge use their fans' normals
+    touching = np.zeros(len(ctx.vertices), bool)
+    touching[ctx.topology.edges[sharp].ravel()] = True
+    use = touching[faces]
+    normals[use] = summed[labels[use]]
+    return normals
 
 
 def contours(ctx: FrameContext) -> Curves:
-    """Zero crossings of n·v inside faces, chained through shared edges."""
-    values = corner_values(ctx.ndotv, ctx.faces)
+    """Zero crossings of n·v inside faces, chained through shared edges; plus sharp silhouette
+    edges on hard-surface meshes."""
+    normals = corner_normals(ctx)
+    if normals is None:
+        values = corner_values(ctx.ndotv, ctx.faces)
+    else:
+        view = ctx.frame.camera.view_vectors(ctx.vertices)[ctx.faces]  # (m, 3, 3)
+        values = np.einsum("ijk,ijk->ij", normals, view)
     segs = find_segments(values, ctx.topology.face_edges)
     ends = segs.points(ctx.vertices, ctx.faces)
-    return from_segments("contours", segs, ends)
+    smooth = from_segments("contours", segs, ends)
+    if normals is None:
+        return smooth
+    sharp = np.flatnonzero(_sharp_edges(ctx))
+    edges = ctx.topology.edges[sharp]
+    f, g = ctx.topology.edge_faces[sharp, 0], ctx.topology.edge_faces[sharp, 1]
+    from .. import mesh
+
+    fn = mesh.face_normals(ctx.vertices, ctx.faces)
+    mid = 0.5 * (ctx.vertices[edges[:, 0]] + ctx.vertices[edges[:, 1]])
+    view = ctx.frame.camera.view_vectors(mid)
+    sf = np.einsum("ij,ij->i", fn[f], view)
+    sg = np.einsum("ij,ij->i", fn[g], view)
+    silhouette = sf * sg < 0
+    front = np.where(sf > 0, f, g)[silhouette]
+    hard = from_edges("contours", edges[silhouette], front, ctx.vertices)
+    return _concat(smooth, hard)
+
+
+def _concat(a: Curves, b: Curves) -> Curves:
+    if b.segment_count == 0:
+        return a
+    if a.segment_count == 0:
+        return b
+    return Curves(
+        a.family,
+        np.concatenate([a.points, b.points]),
+        np.concatenate([a.offsets, b.offsets[1:] + len(a.points)]),
+        np.concatenate([a.closed, b.closed]),
+        np.concatenate([a.face, b.face]),
+        np.concatenate([a.strength, b.strength]),
+        np.concatenate([a.weight, b.weight]),
+    )
 
 
 def boundaries(ctx: FrameContext) -> Curves:

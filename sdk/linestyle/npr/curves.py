@@ -133,10 +133,15 @@ def assign_levels(
     curves: Curves,
     thresholds: np.ndarray,  # (4,) strength thresholds of levels 0..3, non-decreasing
     run_minimum: np.ndarray,  # (4,) minimum run total weight per level, non-decreasing
+    length_minimum: np.ndarray | None = None,  # (4,) minimum run length (world), non-decreasing
 ) -> np.ndarray:
     """The highest level (−1 = never) at which every segment is drawn, ``(p − c,) int8``."""
     thresholds = np.asarray(thresholds, np.float64)
     run_minimum = np.asarray(run_minimum, np.float64)
+    length_minimum = (
+        np.zeros(len(thresholds)) if length_minimum is None else np.asarray(length_minimum, float)
+    )
+    seg_length = curves.segment_lengths() if length_minimum.any() else None
     k = curves.segment_count
     level = np.full(k, -1, np.int8)
     if k == 0:
@@ -149,6 +154,10 @@ def assign_levels(
         labels, n_runs = run_labels(curves.offsets, curves.closed, keep)
         total = np.bincount(labels[keep], weights=curves.weight[keep], minlength=n_runs)
         good = keep.copy()
-        good[keep] = total[labels[keep]] >= run_minimum[lev]
+        passed = total >= run_minimum[lev]
+        if seg_length is not None:
+            run_length = np.bincount(labels[keep], weights=seg_length[keep], minlength=n_runs)
+            passed &= run_length >= length_minimum[lev]
+        good[keep] = passed[labels[keep]]
         level[good] = lev
     return level

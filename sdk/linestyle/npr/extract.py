@@ -108,7 +108,12 @@ def curve_levels(ctx: FrameContext, curves: list[Curves]) -> list[np.ndarray]:
     for c in curves:
         if c.family in LEVELED:
             out.append(
-                assign_levels(c, ctx.levels.thresholds(c.family), ctx.levels.run_minimum(c.family))
+                assign_levels(
+                    c,
+                    ctx.levels.thresholds(c.family),
+                    ctx.levels.run_minimum(c.family),
+                    ctx.levels.length_minimum(c.family),
+                )
             )
         else:
             out.append(np.full(c.segment_count, 3, np.int8))

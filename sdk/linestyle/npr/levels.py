@@ -12,10 +12,12 @@ scales, so the same level means the same lines on every frame and at any model s
   where d1 and ∂k1/∂d1 are noise, free of lines); run weight ``∫ strength · κ ds`` — Ohtake et al.'s
   ridge strength ``∫ k1 ds`` made dimensionless;
 - suggestive contours: strength ``(Dw kr / n·v) / κ²`` (DeCarlo et al. 2003 §4's derivative test,
-  scaled by the feature size squared as in their implementation); run weight ``κ ds`` (length in
-  feature sizes);
+  scaled by the feature size squared as in their implementation);
 - apparent ridges: strength ``|q1| / κ`` (Judd et al. 2007 §4); run weight ``∫ strength · κ ds``;
-- creases: strength = dihedral angle in degrees; run weight = length in feature sizes.
+- creases: strength = dihedral angle in degrees.
+
+Every run must also be long enough: a fraction of the model's bounding radius per level (the
+scale-free length below which a line is speckle, whatever the curvature scale of a noisy scan).
 
 Level 0 has the most lines, level 3 the fewest.
 """
@@ -30,13 +32,14 @@ __all__ = ["DEFAULT_LEVELS", "Levels", "curvature_scale", "for_sequence"]
 
 CACHE_KEY = ("linestyle.npr", "levels")
 
-#: (strength thresholds, run minima) of levels 0..3 per family.
-DEFAULT_LEVELS: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
-    "ridges": ((0.6, 0.9, 1.3, 2.0), (0.8, 1.2, 1.8, 2.6)),
-    "valleys": ((0.6, 0.9, 1.3, 2.0), (0.8, 1.2, 1.8, 2.6)),
-    "suggestive": ((0.02, 0.05, 0.1, 0.2), (0.5, 0.8, 1.2, 1.8)),
-    "apparent": ((0.6, 1.0, 1.5, 2.5), (0.8, 1.2, 1.8, 2.6)),
-    "creases": ((30.0, 45.0, 60.0, 80.0), (0.0, 0.0, 0.0, 0.0)),
+#: Per family, for levels 0..3: strength thresholds, run minima (the family's run weight) and minimum
+#: run lengths as a fraction of the model's bounding radius.
+DEFAULT_LEVELS: dict[str, tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]] = {
+    "ridges": ((0.6, 0.9, 1.3, 2.0), (0.8, 1.2, 1.8, 2.6), (0.06, 0.09, 0.12, 0.16)),
+    "valleys": ((0.6, 0.9, 1.3, 2.0), (0.8, 1.2, 1.8, 2.6), (0.06, 0.09, 0.12, 0.16)),
+    "suggestive": ((0.2, 0.5, 1.0, 2.0), (0.0, 0.0, 0.0, 0.0), (0.06, 0.09, 0.12, 0.16)),
+    "apparent": ((0.6, 1.0, 1.5, 2.5), (0.8, 1.2, 1.8, 2.6), (0.06, 0.09, 0.12, 0.16)),
+    "creases": ((40.0, 55.0, 70.0, 85.0), (0.0, 0.0, 0.0, 0.0), (0.06, 0.09, 0.12, 0.16)),
 }
 
 
@@ -48,11 +51,13 @@ class Levels:
     ----------
     kappa : curvature scale (1 / length)
     edge_length : mean edge length of the mesh (length)
-    table : family -> (thresholds (4,), run minima (4,))
+    radius : half the diagonal of the model's bounding box (length)
+    table : family -> (thresholds (4,), run minima (4,), minimum run lengths / radius (4,))
     """
 
     kappa: float
     edge_length: float
+    radius: float = 1.0
     table: dict = field(default_factory=lambda: dict(DEFAULT_LEVELS))
 
     @property
@@ -64,6 +69,10 @@ class Levels:
 
     def run_minimum(self, family: str) -> np.ndarray:
         return np.asarray(self.table[family][1], np.float64)
+
+    def length_minimum(self, family: str) -> np.ndarray:
+        """Minimum run length per level, world units."""
+        return np.asarray(self.table[family][2], np.float64) * self.radius
 
 
 def curvature_scale(k1: np.ndarray, areas: np.ndarray, percentile: float = 90.0) -> float:
@@ -119,6 +128,6 @@ def for_sequence(seq, curvature_of=None) -> Levels:
     kappa = float(np.median(kappas)) if kappas else 0.0
     radius = float(np.median(radii)) if radii else 1.0
     floor = 1.0 / max(radius, 1e-300)
-    levels = Levels(kappa=max(kappa, floor), edge_length=edge_length)
+    levels = Levels(kappa=max(kappa, floor), edge_length=edge_length, radius=radius)
     seq.cache[CACHE_KEY] = levels
     return levels

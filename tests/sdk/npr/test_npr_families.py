@@ -68,7 +68,7 @@ def test_sphere_apparent_ridges_coincide_with_contour(sphere):
 
 def test_torus_oblique_has_suggestive_contours_on_its_inner_side():
     t = shapes.torus(1.0, 0.35, 160, 80)
-    seq = _seq(t.vertices, t.faces, (0.0, 5.0, 5.0), up=(0, 0, 1))
+    seq = _seq(t.vertices, t.faces, (0.0, 6.0, 3.0), up=(0, 0, 1))
     lines = npr.extract(seq, 0, SIZE, lines=("contours", "suggestive"))
     sc = lines.at_level("suggestive", 0)
     assert len(sc) >= 1 and sc.length().sum() > 10.0
