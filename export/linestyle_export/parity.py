@@ -93,7 +93,7 @@ def check_parity(
         compare("embed_loss", np.asarray(loss), want)
         loss2, grad = _session(folder / GRAPH_FILES["embed_grad"], threads).run(None, feeds)
         rel = float(np.linalg.norm(grad - want_grad) / max(np.linalg.norm(want_grad), 1e-30))
-        loss_err = float(abs(float(loss2) - float(want)))
+        loss_err = float(abs(float(loss2) - float(want.detach())))
         report["embed_grad"] = {
             "rel_error": rel,
             "loss_max_abs": loss_err,
