@@ -68,7 +68,7 @@ def test_fit_reproduces_sampled_curve():
     samples = resample([stroke])
     fitted = evaluate_bspline(control, t=curvature_parameter(samples))
     err = np.linalg.norm(fitted[0, :, :2] - samples[0, :, :2], axis=1)
-    assert err.max() < 0.5  # px, on a 120 x 40 px sine
+    assert err.max() < 0.15  # px, on a 120 x 40 px sine
     assert np.abs(fitted[0, :, 2] - samples[0, :, 2]).max() < 0.01
     # A cubic polynomial is reproduced exactly (it lies in the spline space).
     s = np.linspace(0, 1, 200)
@@ -90,7 +90,7 @@ def test_corner_fit_adaptive_beats_even_spacing():
     even = evaluate_bspline(fit_bspline(samples, adaptive=False), t=np.linspace(0, 1, 128))
     err_a = np.linalg.norm(adaptive - samples, axis=-1).max()
     err_e = np.linalg.norm(even - samples, axis=-1).max()
-    assert err_a < 0.8 < err_e
+    assert err_a < 0.5 and err_e > 2 * err_a
 
 
 def test_parameter_rate_is_a_sigmoid_centred_at_3_5_degrees():

@@ -85,3 +85,21 @@ def test_png_is_black_ink_on_white(tmp_path):
     path = render_png([s], tmp_path / "s.png", (32, 16))
     ink = read_drawing(path)
     np.testing.assert_allclose(ink, rasterise([s], (32, 16)), atol=1 / 255 + 1e-6)
+
+
+def test_bezier_path_data_round_trips_through_the_svg_reader(tmp_path):
+    from linestyle.strokes import bezier_path_data, evaluate_bspline, fit_bspline
+    from linestyle.strokes.svgio import read_svg_strokes
+
+    t = np.linspace(0, 1, 200)
+    line = Stroke(np.column_stack([20 + 100 * t, 60 + 30 * np.sin(5 * t)]), 2.0)
+    control = fit_bspline([line])
+    (d,) = bezier_path_data(control, precision=4)
+    assert d.startswith("M") and d.count("C") == 17
+    (tmp_path / "c.svg").write_text(
+        f'<svg xmlns="http://www.w3.org/2000/svg"><path d="{d}" stroke="black" fill="none"/></svg>'
+    )
+    (back,) = read_svg_strokes(tmp_path / "c.svg")
+    curve = evaluate_bspline(control[0], 4000)[:, :2]
+    dist = np.linalg.norm(back.points[:, None] - curve[None], axis=-1).min(axis=1)
+    assert dist.max() < 0.05

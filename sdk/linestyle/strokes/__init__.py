@@ -28,7 +28,7 @@ from .bspline import (
     to_beziers,
     turning_angles,
 )
-from .render import outline, rasterise, render_png, render_svg
+from .render import bezier_path_data, outline, rasterise, render_png, render_svg
 from .styleset import (
     AMPLIFY_ANGLES,
     AMPLIFY_SCALES,
@@ -67,6 +67,7 @@ __all__ = [
     "amplification_transforms",
     "amplify",
     "amplify_controls",
+    "bezier_path_data",
     "curvature_parameter",
     "evaluate_bspline",
     "fit_bspline",

@@ -23,11 +23,18 @@ straight run and a right angle, which cannot produce the clustering the paper de
 which is ≈ 1.13 on straight runs, 2.57 at 3.5° and saturates at 1 + π ≈ 4.14 on bends: a bend gets
 up to 3.7× more parameter range (hence control points) per unit of arc length than a straight run.
 
-τ is "the angular difference between sequential line segments". We measure it between the chords
-that join each sample to the samples ``span`` steps before and after it on the resampled polyline
-(``span=1`` is the literal segment-to-segment angle), and smooth dt/ds over 5 samples so t has no
-kinks. With the defaults (128 samples, span 3) a sharp corner raises dt/ds over about nine samples, so it attracts two or three control points more than a
-straight run of the same length; a full circle (≈ 8.5° per span) counts as bending everywhere.
+τ is "the angular difference between sequential line segments". On the resampled polyline we
+take the angle between the chords joining each sample to the samples ``span`` steps before and
+after it, divided by ``span``: the turning per segment averaged over a small window (``span=1`` is
+the literal segment-to-segment angle). On a smooth curve this equals the fine-sampling τ (a 140°
+arc over 128 samples: 1.1° per segment, below the threshold, so arcs are parameterised almost by
+arc length and similar arcs get similar control points), while a sharp corner is seen at full
+strength by every sample within ``span`` of it. dt/ds is then smoothed over 5 samples so t has no
+kinks. With the defaults (128 samples, span 3) a corner raises dt/ds over about nine samples and
+attracts two or three more control points than a straight run of the same length; only curves
+turning faster than about 3.5° per segment (≈ 450° over a line) count as bends everywhere.
+(A first version compared the raw window angle with 3.5°; every arc of about 150° then sat on the
+threshold, similar arcs got very different control points, and K-NN fits of arcs failed.)
 
 Reversal and similarity transforms (scale, rotation, mirror) leave |τ| and the normalised arc
 length unchanged, so fitting commutes with them: the control points of a transformed line are the
@@ -229,8 +236,8 @@ def curvature_parameter(samples: np.ndarray, span: int = DEFAULT_SPAN) -> np.nda
     # a corner is seen (at full strength) by all samples within span of it.
     rate = parameter_rate(turning_angles(samples, span) / span)
     # A 5-sample running mean: the sigmoid is steep (2.2 per degree), and a rate that jumps where
-    # |τ| crosses 3.5° puts a kink in x(t) that a cubic cannot follow (max error on a sine: 0.52 px
-    # unsmoothed, 0.43 px smoothed; on a right angle 0.76 → 0.33 px).
+    # |τ| crosses 3.5° puts a kink in x(t) that a cubic follows badly (max error on a right angle:
+    # 0.70 px unsmoothed, 0.38 px smoothed; 1.55 px with t even in arc length).
     pad = np.pad(rate, ((0, 0), (2, 2)), mode="edge")
     csum = np.concatenate([np.zeros((len(pad), 1)), np.cumsum(pad, axis=1)], axis=1)
     rate = (csum[:, 5:] - csum[:, :-5]) / 5.0

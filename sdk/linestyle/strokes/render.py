@@ -22,7 +22,7 @@ import numpy as np
 
 from .bspline import Stroke, as_strokes
 
-__all__ = ["outline", "rasterise", "render_png", "render_svg"]
+__all__ = ["bezier_path_data", "outline", "rasterise", "render_png", "render_svg"]
 
 _MAX_SEGMENT = 2.0
 
@@ -98,6 +98,28 @@ def render_svg(
     parts.append("</g>")
     parts.append("</svg>")
     return "\n".join(parts) + "\n"
+
+
+def bezier_path_data(control: np.ndarray, precision: int = 2) -> list[str]:
+    """SVG path data of spline centrelines as cubic Béziers (``M x y C ...``), one per line.
+
+    ``control`` (k, N, 3) B-spline control points (e.g. from :func:`~.bspline.fit_bspline` or
+    :func:`~.translation.translate_controls`); the exact Bézier form of each span comes from
+    :func:`~.bspline.to_beziers` (the paper's PostScript export). Width is not encoded: use the
+    mean of ``control[..., 2]`` as ``stroke-width`` or :func:`render_svg` for varying width.
+    """
+    from .bspline import to_beziers
+
+    beziers = to_beziers(np.asarray(control, dtype=np.float64).reshape(-1, *np.shape(control)[-2:]))
+    fmt = f"{{:.{precision}f}}"
+    out = []
+    for chain in beziers:
+        parts = [f"M{fmt.format(chain[0, 0, 0])} {fmt.format(chain[0, 0, 1])}"]
+        for seg in chain:
+            xy = " ".join(f"{fmt.format(x)} {fmt.format(y)}" for x, y in seg[1:, :2])
+            parts.append(f"C{xy}")
+        out.append("".join(parts))
+    return out
 
 
 def _segments(strokes: Sequence[Stroke]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -14,8 +14,8 @@ Modes
     the largest are dropped) defaults to 1e-2, not to machine precision as in Matlab's ``pinv``:
     neighbours that are *nearly* collinear — the same straight run at two lengths differs only in
     its thickness-to-length ratio — otherwise get huge opposite weights that reproduce the input in
-    the source style and explode in the target style (held-out jaggy error at K = 6: 209 px with
-    1e-8, 7.7 px with 1e-2; the fit error moves from 2.57 to 2.64 px). An input that *is* a
+    the source style and explode in the target style (held-out jaggy error at K = 6: 90 px with
+    1e-8, 3.9 px with 1e-2; the fit error moves from 2.5 to 2.6 px). An input that *is* a
     training line (distance ≈ 0) gets weight exactly 1 on it, so a training line translated into
     its own style comes back unchanged.
 ``"nearest"``
