@@ -1,0 +1,284 @@
+"""Stroke identity across frames: match the strokes of consecutive frames by overlap after warping.
+
+Vectorising each frame of an animation on its own gives strokes with no memory: their order,
+direction, start point on closed loops and (after translation) their K nearest training lines
+change from frame to frame, and the restyled animation *boils*. :class:`StrokeTracker` carries
+identity from frame to frame:
+
+1. the previous frame's strokes are sampled every ``spacing`` px and moved with the visibility
+   buffer's motion vectors (:func:`warp_points`; background pixels next to a silhouette move with
+   the nearest surface pixel, as in :func:`linestyle.metrics.fill_motion`);
+2. every sample of a current stroke within ``radius`` px of a warped sample votes for that
+   sample's stroke, and the other way round; the overlap of a pair is the Dice score
+   ``(votes(cur → prev) + votes(prev → cur)) / (n_cur + n_prev)`` (:func:`match_strokes`);
+3. pairs are assigned one-to-one by maximum total overlap (Hungarian), keeping those with
+   overlap ≥ ``min_overlap``. A stroke that splits keeps its identity on its larger part;
+4. a matched stroke keeps its track id, is turned to run the same way as its predecessor
+   (the sign of the correlation between the arc positions of voting samples), a closed one is
+   rolled to start where its predecessor started, and it keeps the track's ``seed`` and
+   ``state`` (where :mod:`linestyle.strokes.pipeline` keeps its style neighbours and weights).
+
+``boil=True`` switches all of this off (every stroke is new in every frame), for artists who want
+the hand-drawn shimmer.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .bspline import Stroke
+
+__all__ = ["Match", "StrokeTracker", "Track", "match_strokes", "warp_points"]
+
+
+def warp_points(points: np.ndarray, motion: np.ndarray | None) -> np.ndarray:
+    """Move pixel positions ``points (n, 2)`` (x, y) by a motion field ``(H, W, 2)`` (dx, dy).
+
+    The field is sampled bilinearly at the points; undefined (NaN) motion is first filled from
+    the nearest pixel that has one. ``motion=None`` returns the points unchanged.
+    """
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if motion is None or len(points) == 0:
+        return points.copy()
+    from scipy import ndimage
+
+    from ..metrics import fill_motion
+
+    field_ = fill_motion(np.asarray(motion, dtype=np.float32))
+    coords = np.stack([points[:, 1] - 0.5, points[:, 0] - 0.5])  # pixel centres at (j+.5, i+.5)
+    dx = ndimage.map_coordinates(field_[..., 0], coords, order=1, mode="nearest")
+    dy = ndimage.map_coordinates(field_[..., 1], coords, order=1, mode="nearest")
+    return points + np.column_stack([dx, dy])
+
+
+def _samples(
+    strokes: Sequence[Stroke], spacing: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points every ``spacing`` px along each stroke: xy (m, 2), stroke label (m,), arc in [0, 1]."""
+    pts, labels, arcs = [], [], []
+    for i, s in enumerate(strokes):
+        p = s.points
+        seg = np.linalg.norm(np.diff(p, axis=0), axis=1) if len(p) > 1 else np.zeros(0)
+        arc = np.concatenate([[0.0], np.cumsum(seg)])
+        total = arc[-1]
+        n = max(int(np.ceil(total / spacing)) + 1, 2)
+        g = np.linspace(0.0, total, n)
+        if total > 0:
+            pts.append(np.column_stack([np.interp(g, arc, p[:, 0]), np.interp(g, arc, p[:, 1])]))
+        else:
+            pts.append(np.repeat(p[:1], n, axis=0))
+        labels.append(np.full(n, i))
+        arcs.append(g / total if total > 0 else np.zeros(n))
+    if not pts:
+        return np.zeros((0, 2)), np.zeros(0, np.int64), np.zeros(0)
+    return np.concatenate(pts), np.concatenate(labels), np.concatenate(arcs)
+
+
+@dataclass(frozen=True)
+class Match:
+    """One-to-one matches of current strokes to previous strokes.
+
+    Attributes
+    ----------
+    current, previous : (m,) int64 indices of matched strokes
+    overlap : (m,) Dice overlap in [0, 1]
+    reversed : (m,) bool, the current stroke runs the other way
+    start_arc : (m,) float, arc position (0..1) on the current stroke nearest the warped start of
+        the previous one (used to roll closed strokes)
+    """
+
+    current: np.ndarray
+    previous: np.ndarray
+    overlap: np.ndarray
+    reversed: np.ndarray
+    start_arc: np.ndarray
+
+
+def match_strokes(
+    previous: Sequence[Stroke],
+    current: Sequence[Stroke],
+    motion: np.ndarray | None = None,
+    radius: float = 2.0,
+    min_overlap: float = 0.3,
+    spacing: float = 1.0,
+) -> Match:
+    """Match ``current`` strokes to ``previous`` ones after warping ``previous`` by ``motion``.
+
+    Parameters
+    ----------
+    previous, current : strokes of two consecutive frames (pixel coordinates)
+    motion : (H, W, 2) motion of the previous frame's pixels to the current frame (dx, dy), as
+        :func:`linestyle.raster.motion_vectors` returns it; None for a still camera and subject
+    radius : px within which a sample counts as overlapping
+    min_overlap : smallest Dice overlap of a kept match
+    spacing : sampling step along the strokes (px)
+    """
+    from scipy.optimize import linear_sum_assignment
+    from scipy.spatial import cKDTree
+
+    none = Match(*(np.zeros(0, np.int64),) * 2, np.zeros(0), np.zeros(0, bool), np.zeros(0))
+    if not previous or not current:
+        return none
+    pp, pl, pa = _samples(previous, spacing)
+    pp = warp_points(pp, motion)
+    cp, cl, ca = _samples(current, spacing)
+    n_prev, n_cur = len(previous), len(current)
+    d_cp, j_cp = cKDTree(pp).query(cp, distance_upper_bound=radius)
+    d_pc, j_pc = cKDTree(cp).query(pp, distance_upper_bound=radius)
+    hit_c = np.isfinite(d_cp)
+    hit_p = np.isfinite(d_pc)
+    votes = np.zeros((n_cur, n_prev))
+    np.add.at(votes, (cl[hit_c], pl[j_cp[hit_c]]), 1.0)
+    np.add.at(votes, (cl[j_pc[hit_p]], pl[hit_p]), 1.0)
+    count_c = np.bincount(cl, minlength=n_cur).astype(np.float64)
+    count_p = np.bincount(pl, minlength=n_prev).astype(np.float64)
+    dice = votes / (count_c[:, None] + count_p[None, :])
+    rows, cols = linear_sum_assignment(-dice)
+    keep = dice[rows, cols] >= min_overlap
+    rows, cols = rows[keep], cols[keep]
+    if rows.size == 0:
+        return none
+    # Direction: correlation of arc positions of the samples that voted for the pair.
+    slot = np.full((n_cur, n_prev), -1, np.int64)
+    slot[rows, cols] = np.arange(len(rows))
+    u_c = np.concatenate([ca[hit_c], ca[j_pc[hit_p]]])
+    u_p = np.concatenate([pa[j_cp[hit_c]], pa[hit_p]])
+    pair = np.concatenate([slot[cl[hit_c], pl[j_cp[hit_c]]], slot[cl[j_pc[hit_p]], pl[hit_p]]])
+    ok = pair >= 0
+    u_c, u_p, pair = u_c[ok], u_p[ok], pair[ok]
+    m = len(rows)
+    n = np.maximum(np.bincount(pair, minlength=m), 1)
+    mc = np.bincount(pair, weights=u_c, minlength=m) / n
+    mp = np.bincount(pair, weights=u_p, minlength=m) / n
+    cov = np.bincount(pair, weights=(u_c - mc[pair]) * (u_p - mp[pair]), minlength=m)
+    rev = cov < 0
+    # Where the previous stroke started, on the current one.
+    prev_start = warp_points(np.array([previous[j].points[0] for j in cols]), motion)
+    start_arc = np.zeros(m)
+    for k, (i, p0) in enumerate(zip(rows, prev_start)):
+        sel = cl == i
+        start_arc[k] = ca[sel][np.argmin(((cp[sel] - p0) ** 2).sum(axis=1))]
+    return Match(rows.astype(np.int64), cols.astype(np.int64), dice[rows, cols], rev, start_arc)
+
+
+@dataclass
+class Track:
+    """A stroke's identity over frames.
+
+    Attributes
+    ----------
+    id : track number (output strokes are named ``f"s{id}"``)
+    seed : random seed of any stochastic stylisation of this stroke (kept while it is matched)
+    born, last : indices of the first and latest frame the stroke was seen in
+    state : per-track data of later stages (style neighbours and weights of the translation)
+    """
+
+    id: int
+    seed: int
+    born: int
+    last: int
+    state: dict = field(default_factory=dict)
+
+
+def _reorient(stroke: Stroke, reverse: bool, start_arc: float | None) -> Stroke:
+    pts, thick = stroke.points, stroke.thickness
+    if reverse:
+        pts, thick = pts[::-1], thick[::-1]
+        if start_arc is not None:
+            start_arc = 1.0 - start_arc
+    closed = len(pts) > 3 and np.allclose(pts[0], pts[-1])
+    if closed and start_arc is not None:
+        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        arc = np.concatenate([[0.0], np.cumsum(seg)])
+        k = int(np.searchsorted(arc, start_arc * arc[-1]))
+        k = min(max(k, 0), len(pts) - 2)
+        if k > 0:
+            pts = np.vstack([pts[k:-1], pts[: k + 1]])
+            thick = np.concatenate([thick[k:-1], thick[: k + 1]])
+    if pts is stroke.points:
+        return stroke
+    return stroke.replace(points=pts, thickness=thick)
+
+
+class StrokeTracker:
+    """Gives the strokes of successive frames stable identities (see the module docstring).
+
+    >>> tracker = StrokeTracker()                                     # doctest: +SKIP
+    >>> for strokes, motion in frames:                                # doctest: +SKIP
+    ...     tracked, tracks = tracker.update(strokes, motion)
+
+    Parameters
+    ----------
+    radius, min_overlap, spacing : see :func:`match_strokes`
+    boil : never match: every stroke of every frame is a new track (a new seed, no kept state)
+    seed : base of the per-track seeds
+    """
+
+    def __init__(
+        self,
+        radius: float = 2.0,
+        min_overlap: float = 0.3,
+        spacing: float = 1.0,
+        boil: bool = False,
+        seed: int = 0,
+    ):
+        self.radius = float(radius)
+        self.min_overlap = float(min_overlap)
+        self.spacing = float(spacing)
+        self.boil = bool(boil)
+        self.seed = int(seed)
+        self.frame_index = -1
+        self._next_id = 0
+        self._previous: list[Stroke] = []
+        self._previous_tracks: list[Track] = []
+        self.last_match: Match | None = None
+
+    def _new_track(self) -> Track:
+        tid = self._next_id
+        self._next_id += 1
+        seed = int(np.random.SeedSequence([self.seed, tid]).generate_state(1)[0])
+        return Track(tid, seed, self.frame_index, self.frame_index)
+
+    def update(
+        self, strokes: Sequence[Stroke], motion: np.ndarray | None = None
+    ) -> tuple[list[Stroke], list[Track]]:
+        """Track one frame.
+
+        Parameters
+        ----------
+        strokes : the frame's strokes
+        motion : (H, W, 2) motion from the previous frame to this one (None: no motion)
+
+        Returns
+        -------
+        strokes : the same strokes, named ``s<track id>`` (family kept), matched ones turned to
+            run like their predecessors (closed ones also rolled to the same start)
+        tracks : the :class:`Track` of each stroke
+        """
+        self.frame_index += 1
+        strokes = list(strokes)
+        tracks: list[Track | None] = [None] * len(strokes)
+        out = list(strokes)
+        if not self.boil and self._previous and strokes:
+            match = match_strokes(
+                self._previous, strokes, motion, self.radius, self.min_overlap, self.spacing
+            )
+            self.last_match = match
+            for i, j, rev, arc in zip(
+                match.current, match.previous, match.reversed, match.start_arc
+            ):
+                track = self._previous_tracks[j]
+                track.last = self.frame_index
+                tracks[i] = track
+                out[i] = _reorient(strokes[i], bool(rev), float(arc))
+        else:
+            self.last_match = None
+        for i, t in enumerate(tracks):
+            if t is None:
+                tracks[i] = self._new_track()
+        out = [s.replace(id=f"s{t.id}") for s, t in zip(out, tracks)]
+        self._previous, self._previous_tracks = out, tracks  # type: ignore[assignment]
+        return out, tracks  # type: ignore[return-value]

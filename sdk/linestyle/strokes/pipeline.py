@@ -1,0 +1,367 @@
+"""Drawings and animations → coherent, restyled vector strokes (what ``linestyle restyle`` and
+``linestyle render --stroke-style`` run).
+
+One frame: raster drawing → :func:`~linestyle.strokes.vectorise.vectorise` (NPR line sets skip it:
+:func:`strokes_from_lines`) → K-NN style translation (Freeman 2003, :mod:`.translation`).
+
+An animation adds identity (:class:`~linestyle.strokes.coherence.StrokeTracker`): a stroke matched
+to one of the previous frame keeps its track and, through it, its **style neighbours**. Freeman's
+translation picks the K nearest training lines of each line independently; on an animation a
+stroke whose shape drifts slightly crosses from one neighbour set to another and its style pops.
+:class:`Restyler` keeps a tracked stroke's neighbour set and only re-solves the least-squares
+weights for its new shape (so it still follows the content), and changes neighbours only when the
+kept set fits the shape markedly worse (residual > ``refit`` × the fresh set's residual + ¼ px
+RMS): a hysteresis. The number of pieces a long stroke is cut into is kept the same way. With
+``boil=True`` every frame is translated from scratch.
+
+>>> from linestyle.strokes.pipeline import Restyler                          # doctest: +SKIP
+>>> restyler = Restyler("brushy")                                            # doctest: +SKIP
+>>> for drawing, motion in frames:                                           # doctest: +SKIP
+...     strokes = restyler.drawing(drawing, motion)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import DrawingError, StrokeError
+from .bspline import (
+    DEFAULT_N_CONTROL,
+    DEFAULT_N_SAMPLES,
+    Stroke,
+    evaluate_bspline,
+    fit_bspline,
+    resample,
+)
+from .coherence import StrokeTracker, Track
+from .translation import (
+    DEFAULT_RCOND,
+    MODES,
+    _cut,
+    _lengths,
+    _rejoin,
+    _total_turning,
+    get_translator,
+    line_vectors,
+)
+from .vectorise import vectorise
+
+__all__ = [
+    "IMAGE_SUFFIXES",
+    "Restyler",
+    "SequenceMotion",
+    "frame_images",
+    "read_strokes",
+    "restyle_frames",
+    "strokes_from_lines",
+]
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp")
+
+
+def strokes_from_lines(lines, width: float | None = None) -> list[Stroke]:
+    """NPR polylines (a :class:`linestyle.npr.LineSet`) as strokes — no vectorisation needed.
+
+    ``width`` defaults to the NPR drawing width (:func:`linestyle.npr.default_width`).
+    """
+    from ..npr import FAMILIES, default_width
+
+    width = default_width(lines.size) if width is None else float(width)
+    out = []
+    for i, (poly, fam) in enumerate(zip(lines.polylines(), lines.family)):
+        if len(poly) >= 2:
+            out.append(Stroke(poly, width, id=f"n{i}", family=FAMILIES[int(fam)]))
+    return out
+
+
+def _batched_fit(basis: np.ndarray, y: np.ndarray, rcond: float) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares weights x (q, K) of y (q, D) on basis (q, K, D) and residual norms (q,)."""
+    pinv = np.linalg.pinv(basis.transpose(0, 2, 1), rcond=rcond)  # (q, K, D)
+    x = (pinv @ y[:, :, None])[..., 0]
+    res = np.linalg.norm((x[:, None, :] @ basis)[:, 0] - y, axis=1)
+    return x, res
+
+
+class Restyler:
+    """Translate the strokes of successive frames with stable identities and style neighbours.
+
+    Parameters
+    ----------
+    target : style to draw in (None: only vectorise / track, no translation)
+    source : style the input is drawn in (default ``"generic"``)
+    k : nearest training lines per stroke (paper: 6)
+    mode : ``"knn"``, ``"nearest"`` or ``"all"`` (see :mod:`linestyle.strokes.translation`)
+    style_set : a :class:`~linestyle.strokes.StyleSet`, a path to one, or None (shipped set)
+    boil : no frame-to-frame identity: every frame is translated from scratch
+    refit : a tracked stroke changes neighbours when their residual exceeds ``refit`` × that of
+        the fresh nearest set (plus ¼ px RMS)
+    radius, min_overlap : matching tolerances (:func:`~linestyle.strokes.coherence.match_strokes`)
+    n_points : points per output stroke piece
+    vectorise_options : keyword arguments of :func:`~linestyle.strokes.vectorise.vectorise`
+    """
+
+    def __init__(
+        self,
+        target: str | None = "brushy",
+        source: str = "generic",
+        k: int = 6,
+        mode: str = "knn",
+        style_set=None,
+        boil: bool = False,
+        refit: float = 1.5,
+        radius: float = 2.0,
+        min_overlap: float = 0.3,
+        n_control: int = DEFAULT_N_CONTROL,
+        n_points: int = 96,
+        rcond: float = DEFAULT_RCOND,
+        seed: int = 0,
+        vectorise_options: dict | None = None,
+    ):
+        if mode not in MODES:
+            raise StrokeError(
+                f"unknown translation mode {mode!r}; choose one of: {', '.join(MODES)}"
+            )
+        if k < 1:
+            raise StrokeError(f"k must be at least 1; got {k}")
+        self.target = target
+        self.source = source
+        self.k = int(k)
+        self.mode = mode
+        self.boil = bool(boil)
+        self.refit = float(refit)
+        self.n_control = int(n_control)
+        self.n_points = int(n_points)
+        self.rcond = float(rcond)
+        self.vectorise_options = dict(vectorise_options or {})
+        self.translator = (
+            get_translator(source, target, style_set, n_control) if target is not None else None
+        )
+        self.tracker = StrokeTracker(radius, min_overlap, boil=boil, seed=seed)
+        self.neighbour_changes = 0  # tracked pieces whose neighbours were re-chosen (diagnostics)
+
+    # -- one frame ---------------------------------------------------------------------------
+    def drawing(self, drawing: np.ndarray, motion: np.ndarray | None = None) -> list[Stroke]:
+        """Vectorise and restyle one raster frame (an empty frame gives no strokes)."""
+        try:
+            strokes = vectorise(drawing, **self.vectorise_options)
+        except DrawingError:
+            if np.asarray(drawing).ndim != 2:
+                raise
+            strokes = []
+        return self.strokes(strokes, motion)
+
+    def strokes(self, strokes: Sequence[Stroke], motion: np.ndarray | None = None) -> list[Stroke]:
+        """Track and restyle one frame's strokes; ``motion`` maps the previous frame to this one."""
+        tracked, tracks = self.tracker.update(list(strokes), motion)
+        if self.translator is None or not tracked:
+            return tracked
+        return self._translate(tracked, tracks)
+
+    def _pieces(self, strokes: list[Stroke], tracks: list[Track]) -> np.ndarray:
+        tr = self.translator
+        samples = resample(strokes, DEFAULT_N_SAMPLES)
+        need = np.maximum(
+            _lengths(samples) / tr.split_length, _total_turning(samples) / tr.split_turning
+        )
+        pieces = np.maximum(np.ceil(need), 1).astype(np.int64)
+        for i, t in enumerate(tracks):
+            kept = t.state.get("pieces")
+            # Keep the track's piece count while it is within 10 % of what the length asks for.
+            if (
+                kept is not None
+                and kept * 1.1 >= need[i]
+                and kept <= max(np.ceil(need[i] * 1.1), 1)
+            ):
+                pieces[i] = kept
+        return pieces
+
+    def _translate(self, strokes: list[Stroke], tracks: list[Track]) -> list[Stroke]:
+        tr = self.translator
+        lengths = np.array([s.length for s in strokes])
+        live = lengths > 1e-9
+        pieces = self._pieces(strokes, tracks)
+        parts, spans, owner = [], [], []
+        for i in np.flatnonzero(live):
+            if pieces[i] == 1:
+                parts.append(strokes[i])
+                spans.append(None)
+            else:
+                cut, span = _cut(strokes[i], int(pieces[i]))
+                parts.extend(cut)
+                spans.append(span)
+            owner.extend([i] * int(pieces[i]))
+        out: list[Stroke] = list(strokes)
+        if not parts:
+            return out
+        owner = np.array(owner)
+        control = fit_bspline(resample(parts, DEFAULT_N_SAMPLES), self.n_control)
+        vectors, mean = line_vectors(control)
+        if self.mode == "all":
+            translated = tr.translate_vectors(vectors, self.k, "all")
+        else:
+            k = 1 if self.mode == "nearest" else self.k
+            idx, _ = tr.neighbours(vectors, k)
+            if self.mode == "knn":
+                x, res = _batched_fit(tr.source_vectors[idx], vectors, self.rcond)
+            # Tracked pieces keep their neighbours unless those fit clearly worse.
+            first = np.r_[0, np.cumsum(pieces[live])[:-1]]
+            piece_of = np.arange(len(owner)) - np.repeat(first, pieces[live])
+            kept_idx = np.full_like(idx, -1)
+            for p, (i, j) in enumerate(zip(owner, piece_of)):
+                old = tracks[i].state.get("neighbours")
+                if old is not None and len(old) == pieces[i] and old.shape[1] == k:
+                    kept_idx[p] = old[j]
+            has = kept_idx[:, 0] >= 0
+            if has.any():
+                if self.mode == "knn":
+                    xk, rk = _batched_fit(
+                        tr.source_vectors[kept_idx[has]], vectors[has], self.rcond
+                    )
+                    dim = vectors.shape[1]
+                    tol = self.refit * res[has] + 0.25 * np.sqrt(dim / 3.0)
+                    # Nearly collinear neighbours can fit the source with large opposite weights
+                    # that explode in the target style: the kept set must not need them.
+                    wk, wf = np.abs(xk).sum(axis=1), np.abs(x[has]).sum(axis=1)
+                    stay = (rk <= tol) & (wk <= np.maximum(self.refit * wf, wf + 0.5))
+                else:  # nearest: keep the paired line while it is within refit × the nearest
+                    dk = np.linalg.norm(tr.source_vectors[kept_idx[has, 0]] - vectors[has], axis=1)
+                    dn = np.linalg.norm(tr.source_vectors[idx[has, 0]] - vectors[has], axis=1)
+                    stay = dk <= self.refit * dn + 0.25 * np.sqrt(vectors.shape[1] / 3.0)
+                    xk = np.ones((int(has.sum()), 1))
+                rows = np.flatnonzero(has)
+                self.neighbour_changes += int((~stay).sum())
+                idx[rows[stay]] = kept_idx[rows[stay]]
+                if self.mode == "knn":
+                    x[rows[stay]] = xk[stay]
+            if self.mode == "nearest":
+                x = np.ones((len(idx), 1))
+            translated = (x[:, None, :] @ tr.target_vectors[idx])[:, 0]
+            for i in np.flatnonzero(live):
+                sel = owner == i
+                tracks[i].state["neighbours"] = idx[sel].copy()
+                tracks[i].state["weights"] = x[sel].copy()
+        for i in np.flatnonzero(live):
+            tracks[i].state["pieces"] = int(pieces[i])
+        ctrl = translated.reshape(control.shape)
+        ctrl[:, :, :2] += mean[:, None, :]
+        curves = evaluate_bspline(ctrl, self.n_points)
+        at = 0
+        for i, span in zip(np.flatnonzero(live), spans):
+            src = strokes[i]
+            if span is None:
+                curve = curves[at]
+                at += 1
+            else:
+                p = len(span)
+                curve = _rejoin(curves[at : at + p], span, self.n_points * p)
+                at += p
+            out[i] = Stroke(
+                curve[:, :2], np.maximum(curve[:, 2], 0.0), id=src.id, family=src.family
+            )
+        return out
+
+
+class SequenceMotion:
+    """Motion vectors between frames of a shot, from its visibility buffers (cached per time).
+
+    ``motion(t0, t1)`` is the (H, W, 2) displacement of the pixels of frame ``t0`` to frame
+    ``t1`` (:func:`linestyle.raster.motion_vectors`; NaN where undefined).
+    """
+
+    def __init__(self, seq, size: tuple[int, int], renderer: str = "auto"):
+        self.seq = seq
+        self.size = tuple(size)
+        self.renderer = renderer
+        self._raster = None
+        self._buffers: dict[float, object] = {}
+
+    def __call__(self, t0: float, t1: float) -> np.ndarray:
+        from ..raster import Rasterizer, motion_vectors
+
+        if self._raster is None:
+            self._raster = Rasterizer(self.size, self.renderer)
+        f0, f1 = self.seq.frame(t0), self.seq.frame(t1)
+        if t0 not in self._buffers:
+            self._buffers = {t0: self._raster.render(f0)}
+        return motion_vectors(self._buffers[t0], f0, f1, self.size)
+
+    def close(self) -> None:
+        if self._raster is not None:
+            self._raster.close()
+            self._raster = None
+
+
+def restyle_frames(
+    frames: Iterable[tuple[float, np.ndarray]],
+    restyler: Restyler,
+    motion: Callable[[float, float], np.ndarray | None] | None = None,
+) -> Iterator[tuple[float, list[Stroke]]]:
+    """Restyle an animation: ``(t, drawing)`` pairs in time order → ``(t, strokes)``.
+
+    ``motion(t_previous, t)`` gives the motion field between consecutive frames (e.g. a
+    :class:`SequenceMotion`); None assumes no motion.
+    """
+    previous = None
+    for t, drawing in frames:
+        mv = motion(previous, t) if (motion is not None and previous is not None) else None
+        yield t, restyler.drawing(drawing, mv)
+        previous = t
+
+
+def frame_images(folder: str | Path) -> list[Path]:
+    """The image files of a frames folder, in name order; DrawingError when there are none."""
+    folder = Path(folder)
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    if not files:
+        raise DrawingError(
+            f"{folder}: no frame images (.png, .jpg, …) in this folder; point at the folder "
+            "that holds the rendered frames"
+        )
+    return files
+
+
+def read_strokes(path: str | Path, threshold: float = 0.5) -> tuple[list[Stroke], tuple[int, int]]:
+    """Strokes of a drawing file: an SVG's stroked paths, or a raster image vectorised.
+
+    Returns the strokes and the drawing size (width, height). DrawingError when it has no lines.
+    """
+    path = Path(path)
+    if path.suffix.lower() == ".svg":
+        import xml.etree.ElementTree as ET
+
+        from .svgio import read_svg_strokes
+
+        strokes = read_svg_strokes(path)
+        size = _svg_size(ET.parse(path).getroot(), strokes)
+        if not strokes:
+            raise DrawingError(f"{path}: the SVG has no stroked lines to restyle")
+        return strokes, size
+    from ..imaging import read_drawing
+
+    ink = read_drawing(path)
+    try:
+        strokes = vectorise(ink, threshold=threshold)
+    except DrawingError as exc:
+        raise DrawingError(f"{path}: {exc}") from None
+    return strokes, (ink.shape[1], ink.shape[0])
+
+
+def _svg_size(root, strokes: Sequence[Stroke]) -> tuple[int, int]:
+    box = root.get("viewBox")
+    if box:
+        vals = [float(v) for v in box.replace(",", " ").split()]
+        if len(vals) == 4 and vals[2] > 0 and vals[3] > 0:
+            return int(np.ceil(vals[0] + vals[2])), int(np.ceil(vals[1] + vals[3]))
+    try:
+        w = float(str(root.get("width", "")).rstrip("px"))
+        h = float(str(root.get("height", "")).rstrip("px"))
+        return int(np.ceil(w)), int(np.ceil(h))
+    except ValueError:
+        pass
+    if strokes:
+        hi = np.max([s.points.max(axis=0) + s.thickness.max() for s in strokes], axis=0)
+        return int(np.ceil(hi[0])) + 1, int(np.ceil(hi[1])) + 1
+    return 256, 256
