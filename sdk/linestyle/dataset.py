@@ -14,7 +14,9 @@ Layout of a dataset folder (``linestyle-train dataset`` writes it)::
     DATA/manifest.json                      config, labels, shots (normalisation, NPR thresholds),
                                             frame list, code version, shard
     DATA/frames/<shot>/<time>.npz           one zip per frame (numpy ``.npz``, members compressed
-                                            one by one so one drawing is read without the others):
+                                            one by one so one drawing is read without the others;
+                                            arrays cropped to the frame's non-zero bounding box):
+        box.npy                 (6,) int32          y0, y1, x0, x1, H, W of the crop
         maps.npy                (6, H, W) float16   ndotv, depth, dwkr, k1_pos, k1_neg, q1
         mask.npy                (H, W) bool         coverage
         drawing/<label>.npy     (H, W) uint8        anti-aliased, ink = 255, paper = 0
@@ -179,6 +181,21 @@ def _array_bytes(array: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
+def _bounding_box(*stacks: np.ndarray) -> tuple[int, int, int, int]:
+    """(y0, y1, x0, x1) of the pixels that are non-zero in any (C,H,W) stack; (0,0,0,0) if none."""
+    rows = np.zeros(stacks[0].shape[-2], bool)
+    cols = np.zeros(stacks[0].shape[-1], bool)
+    for stack in stacks:
+        nonzero = np.asarray(stack).reshape((-1,) + stack.shape[-2:]) != 0
+        rows |= nonzero.any(axis=(0, 2))
+        cols |= nonzero.any(axis=(0, 1))
+    if not rows.any():
+        return 0, 0, 0, 0
+    y = np.flatnonzero(rows)
+    x = np.flatnonzero(cols)
+    return int(y[0]), int(y[-1]) + 1, int(x[0]), int(x[-1]) + 1
+
+
 def write_frame_file(
     path: str | os.PathLike,
     maps: np.ndarray,
@@ -191,8 +208,10 @@ def write_frame_file(
     """Write one frame atomically (temporary name, fsync, rename); return its size in bytes.
 
     ``maps`` (6,H,W) is stored as float16, ``mask`` as bool, ``drawings`` (len(labels),H,W) as uint8
-    (float input in [0,1] is rounded to ink = 255). Members are deflated one by one
-    (``compresslevel`` 1: sparse line drawings compress ~20× at a fraction of level 6's time).
+    (float input in [0,1] is rounded to ink = 255). Every array is cropped to the bounding box of
+    everything non-zero in the frame (``box.npy`` = y0, y1, x0, x1, H, W; outside it all is 0, so
+    the crop is lossless) and deflated member by member (``compresslevel`` 1: sparse line drawings
+    compress ~40× at a fraction of level 6's time).
     """
     from .imaging import atomic_write, to_uint8
 
@@ -201,17 +220,23 @@ def write_frame_file(
         drawings = to_uint8(drawings)
     if drawings.shape[0] != len(labels):
         raise ValueError(f"{len(labels)} labels for {drawings.shape[0]} drawings")
+    maps16 = np.asarray(maps, dtype=np.float16)
+    mask = np.asarray(mask, dtype=bool)
+    stored_layers = {}
+    for name, layer in (layers or {}).items():
+        layer = np.asarray(layer)
+        stored_layers[name] = layer if layer.dtype == np.uint8 else to_uint8(layer)
+    height, width = mask.shape
+    stacks = [maps16, mask[None], drawings] + [v[None] for v in stored_layers.values()]
+    y0, y1, x0, x1 = _bounding_box(*stacks)
+    crop = (slice(y0, y1), slice(x0, x1))
     members: list[tuple[str, np.ndarray]] = [
-        ("maps.npy", np.asarray(maps, dtype=np.float16)),
-        ("mask.npy", np.asarray(mask, dtype=bool)),
+        ("box.npy", np.array([y0, y1, x0, x1, height, width], np.int32)),
+        ("maps.npy", maps16[(slice(None),) + crop]),
+        ("mask.npy", mask[crop]),
     ]
-    members += [(f"drawing/{label}.npy", drawings[i]) for i, label in enumerate(labels)]
-    if layers is not None:
-        for name, layer in layers.items():
-            layer = np.asarray(layer)
-            members.append(
-                (f"layer/{name}.npy", layer if layer.dtype == np.uint8 else to_uint8(layer))
-            )
+    members += [(f"drawing/{label}.npy", drawings[i][crop]) for i, label in enumerate(labels)]
+    members += [(f"layer/{name}.npy", layer[crop]) for name, layer in stored_layers.items()]
     path = Path(path)
     with atomic_write(path) as handle:
         with zipfile.ZipFile(handle, "w", zipfile.ZIP_DEFLATED, compresslevel=compresslevel) as zf:
@@ -222,16 +247,26 @@ def write_frame_file(
     return path.stat().st_size
 
 
+def _uncrop(array: np.ndarray, box: np.ndarray) -> np.ndarray:
+    y0, y1, x0, x1, height, width = (int(v) for v in box)
+    if (y0, y1, x0, x1) == (0, height, 0, width):
+        return array
+    out = np.zeros(array.shape[:-2] + (height, width), array.dtype)
+    out[..., y0:y1, x0:x1] = array
+    return out
+
+
 def read_frame_file(path: str | os.PathLike, names: Iterable[str] | None = None) -> dict:
-    """Read members of a frame file (all when ``names`` is None) as a dict name → array.
+    """Read members of a frame file (all when ``names`` is None) as a dict name → full-size array.
 
     Names are without ``.npy`` (``"maps"``, ``"mask"``, ``"drawing/sc0-rv0-ar0"``).
     """
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as npz:
-            keys = list(npz.files) if names is None else list(names)
-            return {key: npz[key] for key in keys}
+            keys = [k for k in npz.files if k != "box"] if names is None else list(names)
+            box = npz["box"] if "box" in npz.files else None
+            got = {key: npz[key] for key in keys}
     except FileNotFoundError:
         raise DatasetError(
             f"{path}: frame file missing; rerun `linestyle-train dataset` on this folder to finish it"
@@ -242,6 +277,9 @@ def read_frame_file(path: str | os.PathLike, names: Iterable[str] | None = None)
         raise DatasetError(
             f"{path}: unreadable frame file ({exc}); delete it and rerun `linestyle-train dataset`"
         ) from None
+    if box is not None:
+        got = {key: _uncrop(value, box) for key, value in got.items()}
+    return got
 
 
 # -- manifests ------------------------------------------------------------------------------------

@@ -162,3 +162,25 @@ def test_reader_imports_no_torch(tmp_path):
     )
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "ok"
+
+
+def test_frame_files_crop_losslessly_to_the_content(tmp_path):
+    maps = np.zeros((6, 40, 50), np.float32)
+    maps[:, 10:20, 5:15] = 0.5
+    mask = maps[0] > 0
+    drawings = np.zeros((68, 40, 50), np.uint8)
+    drawings[3, 25, 30] = 200  # ink outside the mask widens the box
+    small = lsd.write_frame_file(tmp_path / "a.npz", maps, mask, drawings)
+    got = lsd.read_frame_file(tmp_path / "a.npz")
+    assert set(got) == {"maps", "mask"} | {f"drawing/{label}" for label in lsd.LABELS}
+    np.testing.assert_array_equal(got["maps"], maps)
+    np.testing.assert_array_equal(got["mask"], mask)
+    np.testing.assert_array_equal(got[f"drawing/{lsd.LABELS[3]}"], drawings[3])
+    box = np.load(tmp_path / "a.npz")["box"]
+    assert box.tolist() == [10, 26, 5, 31, 40, 50]
+    # an empty frame (nothing visible) round-trips too
+    lsd.write_frame_file(tmp_path / "e.npz", 0 * maps, 0 * mask, 0 * drawings)
+    empty = lsd.read_frame_file(tmp_path / "e.npz", ["maps", "drawing/canny0"])
+    assert empty["maps"].shape == (6, 40, 50) and not empty["maps"].any()
+    assert empty["drawing/canny0"].shape == (40, 50)
+    assert small < 40 * 50 * 68 // 5  # zip + npy headers are ~200 bytes per member

@@ -344,3 +344,20 @@ def test_real_npr_frames_are_composed_from_the_frame_layers(tmp_path):
         np.testing.assert_allclose(stored, maps.data, atol=4e-3, rtol=1e-3)  # float16 storage
         assert data.drawing(i, "sc0-rv0-ar0").sum() >= data.drawing(i, "sc3-rv3-ar3").sum() > 0
         assert data.drawing(i, "canny0").sum() > 0
+
+
+def test_shared_canny_pass_equals_one_skimage_canny_per_level():
+    from linestyle_training.data.canny import canny_drawings, canny_reference
+
+    rng = np.random.default_rng(0)
+    for size in (128, 300):
+        # squares of rising contrast on a textured ground: each level drops the weakest edges
+        image = 0.05 * rng.random((size, size)).astype(np.float32)
+        for i, height in enumerate((0.08, 0.2, 0.35, 0.8)):
+            y, x = int(size * (0.1 + 0.2 * i)), int(size * 0.2)
+            image[y : y + size // 8, x : x + size // 2] += height
+        fast, ref = canny_drawings(image), canny_reference(image)
+        np.testing.assert_array_equal(fast, ref)
+        ink = fast.sum(axis=(1, 2))
+        assert ink[0] > ink[3] > 0 and len(set(ink.tolist())) >= 3, ink
+        assert all((fast[c] >= fast[c + 1]).all() for c in range(3))
