@@ -115,18 +115,21 @@ def test_k1_least_squares_rescales_the_nearest_line(style_set):
 
 
 def test_soft_weights_are_continuous(style_set):
+    """Along a path of inputs, hard K-NN jumps where neighbours swap; soft weighting does not:
+    refining the path 4× shrinks soft's largest step about 4×, while hard's stays the same."""
     tr = get_translator("generic", "jaggy", style_set)
     a = fit_bspline([style_set.style("generic")[2]])
     b = fit_bspline([style_set.style("generic")[30]])
-    steps = np.linspace(0.0, 1.0, 41)[:, None, None]
-    path = (1 - steps) * a + steps * b
     jumps = {}
-    for soft in (None, 0.01):
-        out = tr.translate_controls(path, k=6, soft=soft)
-        jumps[soft] = np.abs(np.diff(out, axis=0)).max()
-    step = np.abs(np.diff(path, axis=0)).max()
-    assert jumps[0.01] < jumps[None]
-    assert jumps[0.01] < 6 * step
+    for n in (41, 161):
+        steps = np.linspace(0.0, 1.0, n)[:, None, None]
+        path = (1 - steps) * a + steps * b
+        for soft in (None, 0.01):
+            out = tr.translate_controls(path, k=6, soft=soft)
+            jumps[n, soft] = np.abs(np.diff(out, axis=0)).max()
+    assert jumps[161, None] > 0.8 * jumps[41, None]  # a discontinuity: does not shrink
+    assert jumps[161, 0.01] < 0.5 * jumps[41, 0.01]  # continuous: shrinks with the step
+    assert jumps[161, 0.01] < 0.3 * jumps[161, None]
 
 
 def test_long_lines_are_split_and_rejoined(style_set):
