@@ -173,3 +173,16 @@ def test_errors_are_one_line(style_set):
         translate([line], k=0, style_set=style_set)
     with pytest.raises(StrokeError, match="file not found"):
         translate([line], style_set="/nonexistent/set.json")
+
+
+def test_gram_pinv_equals_svd_pinv():
+    from linestyle.strokes.translation import _pinv_solve
+
+    rng = np.random.default_rng(0)
+    basis = rng.normal(size=(50, 6, 60))
+    basis[:, 3] = 1.7 * basis[:, 1] + 1e-4 * rng.normal(size=(50, 60))  # nearly collinear
+    basis[:, 5] = 0.5 * basis[:, 0]  # exactly collinear
+    y = rng.normal(size=(50, 60))
+    for rcond in (1e-2, 1e-4):
+        ref = np.einsum("qkd,qd->qk", np.linalg.pinv(basis.transpose(0, 2, 1), rcond=rcond), y)
+        np.testing.assert_allclose(_pinv_solve(basis, y, rcond), ref, atol=1e-8)

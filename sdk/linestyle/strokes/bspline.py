@@ -386,10 +386,7 @@ def evaluate_bspline(
     if t is None:
         t = np.linspace(0.0, 1.0, n_points)
     basis = bspline_basis(t, control.shape[1])
-    if basis.ndim == 2:
-        out = np.einsum("ni,kic->knc", basis, control)
-    else:
-        out = np.einsum("kni,kic->knc", basis, control)
+    out = basis @ control  # (n, N) or (k, n, N) times (k, N, 3)
     return out[0] if single else out
 
 

@@ -72,6 +72,25 @@ DEFAULT_RCOND = 1e-2
 _OVERLAP = 0.2  # fraction of a piece shared with each neighbouring piece when splitting
 
 
+def _pinv_solve(basis: np.ndarray, vectors: np.ndarray, rcond: float) -> np.ndarray:
+    """x = pinv(Aᵀ) y for each row: ``basis`` (q, K, D) holds the columns of A as rows.
+
+    Singular values below ``rcond`` × the largest are dropped. For rcond ≥ 1e-6 this goes through
+    the (K, K) Gram matrices (eigenvalues = squared singular values, cut at rcond²), several
+    times cheaper than an SVD of each (D, K) matrix and equal to it (a test holds them equal);
+    tighter tolerances use the SVD, where squaring would lose the small singular values.
+    """
+    if rcond < 1e-6:
+        pinv = np.linalg.pinv(basis.transpose(0, 2, 1), rcond=rcond)  # (q, K, D)
+        return (pinv @ vectors[:, :, None])[..., 0]
+    gram = basis @ basis.transpose(0, 2, 1)  # (q, K, K)
+    evals, evecs = np.linalg.eigh(gram)
+    keep = evals > (rcond**2) * evals[:, -1:]
+    inv = np.where(keep, 1.0 / np.where(keep, evals, 1.0), 0.0)
+    rhs = basis @ vectors[:, :, None]  # (q, K, 1)
+    return (evecs @ (inv[:, :, None] * (evecs.transpose(0, 2, 1) @ rhs)))[..., 0]
+
+
 def line_vectors(control: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(k, N, 3) control points → mean-subtracted line vectors (k, 3N) and mean positions (k, 2).
 
@@ -227,8 +246,7 @@ class StyleTranslator:
         if soft is None:
             idx, d2 = self.neighbours(vectors, k)
             basis = self.source_vectors[idx]  # (q, K, D)
-            pinv = np.linalg.pinv(basis.transpose(0, 2, 1), rcond=rcond)  # (q, K, D)
-            x = (pinv @ vectors[:, :, None])[..., 0]
+            x = _pinv_solve(basis, vectors, rcond)
             exact = d2[:, 0] <= 1e-18 * np.maximum((vectors**2).sum(1), 1e-300)
             x[exact] = 0.0
             x[exact, 0] = 1.0
