@@ -23,7 +23,11 @@ import numpy as np
 import torch
 from linestyle.imaging import write_png
 from linestyle_training.configs import get_config
-from linestyle_training.synthetic import SyntheticLineTask, train_synthetic
+from linestyle_training.synthetic import (
+    LEARNABILITY_OVERRIDES,
+    SyntheticLineTask,
+    train_synthetic,
+)
 from linestyle_training.vgg import vgg_status
 
 GATE_IOU = 0.5
@@ -91,7 +95,6 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--out", required=True, type=Path, help="folder for curve.png, history.csv")
     ap.add_argument("--config", default="lite")
-    ap.add_argument("--resolution", type=int, default=128)
     ap.add_argument("--minutes", type=float, default=15.0)
     ap.add_argument("--eval-every", type=float, default=30.0, help="seconds between evaluations")
     ap.add_argument("--threads", type=int, default=2)
@@ -106,9 +109,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     torch.set_num_threads(args.threads)
-    cfg = get_config(args.config, [f"resolution={args.resolution}", *args.set])
+    cfg = get_config(args.config, [*LEARNABILITY_OVERRIDES, *args.set])
     args.out.mkdir(parents=True, exist_ok=True)
-    task = SyntheticLineTask(args.resolution, seed=args.seed)
+    task = SyntheticLineTask(cfg.resolution, seed=args.seed)
     started = time.time()
 
     def log(row):
@@ -165,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
     title = (
-        f"{cfg.name} @ {args.resolution}^2, {args.threads} threads, recon={cfg.recon}, "
+        f"{cfg.name} @ {cfg.resolution}^2, {args.threads} threads, recon={cfg.recon}, "
         f"VGG {summary['vgg']['weights']}"
     )
     plot_curve(history, args.out / "curve.png", title)

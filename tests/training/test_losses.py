@@ -38,6 +38,15 @@ from linestyle_training.networks import build_networks
 from linestyle_training.vgg import VGG16Features, load_vgg16, vgg_status
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    """Tiny tensors: one thread is faster, and far faster on a shared, oversubscribed machine."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
 def _canvas():
     return torch.zeros(1, 1, 32, 32)
 
@@ -275,3 +284,16 @@ def test_discriminator_losses_and_lazy_r1(tiny, vgg):
     late = get_config("tiny", ["adv_start=50"])
     off = discriminator_losses(nets, batch, late, step=0, fakes=fakes)
     assert not off["total"].requires_grad
+
+
+def test_torch_blur_matches_numpy_rule():
+    import numpy as np
+    from linestyle.gaussian import gaussian_blur
+
+    from linestyle_training.gaussian import GaussianBlur2d, gaussian_blur2d
+
+    x = torch.rand(2, 1, 40, 40)
+    for k in (1, 7, 17):
+        ref = gaussian_blur(x.numpy()[:, 0], k)
+        np.testing.assert_allclose(gaussian_blur2d(x, k).numpy()[:, 0], ref, atol=1e-6)
+        np.testing.assert_allclose(GaussianBlur2d(k)(x).numpy()[:, 0], ref, atol=1e-6)

@@ -106,7 +106,7 @@ class Config:
     sparsity_ramp: int = 300  # steps of linear ramp to w_sparsity
     adv_start: int = 300  # step where the adversarial term (G and D) starts
     adv_on_interp: bool = False  # also show D the in-between drawing I'_t
-    interp_interval: int = 1  # L_interp / L_stroke every N steps (lazy, like R1; saves a G pass)
+    interp_interval: int = 4  # L_interp / L_stroke every N steps (lazy, like R1; saves a G pass)
     interp_detach_codes: bool = (
         True  # z_t built from detached z_1, z_2 (never pulls styles together)
     )
@@ -245,6 +245,7 @@ _PRESETS: dict[str, dict] = {
         d_channel_max=512,
         d_condition=False,
         adv_on_interp=True,
+        interp_interval=1,
         recon="l1",
         w_recon=1.0,
         w_percep=1.0,

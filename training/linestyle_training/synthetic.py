@@ -24,7 +24,17 @@ import numpy as np
 import torch
 from scipy.ndimage import gaussian_filter, zoom
 
-__all__ = ["SyntheticGeometry", "SyntheticLineTask", "ink_iou"]
+__all__ = [
+    "SyntheticGeometry",
+    "SyntheticLineTask",
+    "ink_iou",
+    "make_geometry",
+    "train_synthetic",
+    "LEARNABILITY_OVERRIDES",
+]
+
+#: the gate's setting: ``lite`` at 128², VGG at half the image size as ``lite`` has at 256²
+LEARNABILITY_OVERRIDES: tuple[str, ...] = ("resolution=128", "percep_resolution=64")
 
 
 @dataclass(frozen=True)
