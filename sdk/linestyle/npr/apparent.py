@@ -28,7 +28,7 @@ def apparent_ridges(ctx: FrameContext) -> Curves:
     signs = orient_corners(view.t1, faces)
     q_sign = np.where(view.q1 < 0, -1.0, 1.0)
     e_c = corner_values(q_sign * view.dt1q1, faces) * signs
-    candidate = strength_c.max(axis=1) > 0
+    candidate = strength_c.max(axis=1) >= ctx.levels.thresholds("apparent")[0]
     segs = find_segments(e_c, ctx.topology.face_edges, candidate)
     if len(segs) == 0:
         return Curves.empty("apparent")

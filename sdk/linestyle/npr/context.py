@@ -71,4 +71,13 @@ class FrameContext:
     @functools.cached_property
     def dihedral(self) -> np.ndarray:
         """Signed dihedral angle per edge, radians (NaN on boundary / non-manifold edges)."""
-        return mesh.dihedral_angles(self.vertices, self.faces, self.topology)
+        rigid = getattr(self.frame, "rigid", None)
+        if rigid is None:
+            return mesh.dihedral_angles(self.vertices, self.faces, self.topology)
+        # rigid motion keeps every angle: compute once per rest pose
+        key = (CACHE_NAME, "dihedral", rigid.key, self.frame.topology_key)
+        angles = self.cache.get(key)
+        if angles is None:
+            angles = mesh.dihedral_angles(rigid.rest_vertices, self.faces, self.topology)
+            self.cache[key] = angles
+        return angles

@@ -60,17 +60,25 @@ def corner_normals(ctx: FrameContext) -> np.ndarray | None:
     if not sharp.any():
         return None
     rigid = getattr(ctx.frame, "rigid", None)
-    key = (CACHE_NAME, "fans", rigid.key if rigid is not None else None, ctx.frame.topology_key)
-    labels = ctx.cache.get(key) if rigid is not None else None
-    if labels is None:
-        labels = _fan_labels(ctx, sharp)
-        if rigid is not None:
-            ctx.cache[key] = labels
+    if rigid is None:
+        return _corner_normals(ctx, sharp, ctx.vertices, ctx.curvature.normals)
+    # rigid motion: the rest pose's corner normals, rotated
+    key = (CACHE_NAME, "corner_normals", rigid.key, ctx.frame.topology_key)
+    rest = ctx.cache.get(key)
+    if rest is None:
+        rest_normals = ctx.curvature.normals @ rigid.matrix[:3, :3]  # back to the rest pose
+        rest = _corner_normals(ctx, sharp, rigid.rest_vertices, rest_normals)
+        ctx.cache[key] = rest
+    return rest @ rigid.matrix[:3, :3].T
+
+
+def _corner_normals(ctx, sharp, vertices, vertex_normals) -> np.ndarray:
     from .. import mesh
 
+    labels = _fan_labels(ctx, sharp)
     faces = ctx.faces
-    fn = mesh.face_normals(ctx.vertices, faces)
-    angles = mesh.corner_angles(ctx.vertices, faces)
+    fn = mesh.face_normals(vertices, faces)
+    angles = mesh.corner_angles(vertices, faces)
     n_labels = int(labels.max()) + 1
     flat = labels.ravel()
     summed = np.stack(
@@ -81,9 +89,9 @@ def corner_normals(ctx: FrameContext) -> np.ndarray | None:
         axis=1,
     )
     summed /= np.maximum(np.linalg.norm(summed, axis=1, keepdims=True), 1e-300)
-    normals = np.broadcast_to(ctx.curvature.normals[faces], (len(faces), 3, 3)).copy()
+    normals = np.broadcast_to(vertex_normals[faces], (len(faces), 3, 3)).copy()
     # only vertices that touch a sharp edge use their fans' normals
-    touching = np.zeros(len(ctx.vertices), bool)
+    touching = np.zeros(len(vertices), bool)
     touching[ctx.topology.edges[sharp].ravel()] = True
     use = touching[faces]
     normals[use] = summed[labels[use]]
@@ -109,11 +117,12 @@ def contours(ctx: FrameContext) -> Curves:
     f, g = ctx.topology.edge_faces[sharp, 0], ctx.topology.edge_faces[sharp, 1]
     from .. import mesh
 
-    fn = mesh.face_normals(ctx.vertices, ctx.faces)
+    fn_f = mesh.face_normals(ctx.vertices, ctx.faces[f])
+    fn_g = mesh.face_normals(ctx.vertices, ctx.faces[g])
     mid = 0.5 * (ctx.vertices[edges[:, 0]] + ctx.vertices[edges[:, 1]])
     view = ctx.frame.camera.view_vectors(mid)
-    sf = np.einsum("ij,ij->i", fn[f], view)
-    sg = np.einsum("ij,ij->i", fn[g], view)
+    sf = np.einsum("ij,ij->i", fn_f, view)
+    sg = np.einsum("ij,ij->i", fn_g, view)
     silhouette = sf * sg < 0
     front = np.where(sf > 0, f, g)[silhouette]
     hard = from_edges("contours", edges[silhouette], front, ctx.vertices)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .chain import chain_segments
-from .lineset import run_labels
+from .lineset import run_labels, split_polylines
 from .zero_crossings import Segments
 
 __all__ = ["Curves", "assign_levels", "from_edges", "from_segments"]
@@ -63,6 +63,25 @@ class Curves:
             z,
             z,
         )
+
+    def split(self, seg_keep: np.ndarray, *seg_arrays: np.ndarray):
+        """The runs of kept segments as new curves (and the matching rows of ``seg_arrays``)."""
+        seg_keep = np.asarray(seg_keep, bool)
+        if seg_keep.all():
+            return (self, *seg_arrays)
+        pts, segs, offsets, poly, closed = split_polylines(
+            self.points, self.offsets, self.closed, seg_keep
+        )
+        out = Curves(
+            self.family,
+            self.points[pts],
+            offsets,
+            closed,
+            self.face[segs],
+            self.strength[segs],
+            self.weight[segs],
+        )
+        return (out, *(a[segs] for a in seg_arrays))
 
     def segment_lengths(self) -> np.ndarray:
         start = segment_starts(self.offsets, len(self.points))

@@ -15,7 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FAMILIES", "LEVELS", "LineSet", "run_labels", "split_runs"]
+from ..errors import ConfigError
+
+__all__ = ["FAMILIES", "LEVELS", "LineSet", "run_labels", "split_polylines", "split_runs"]
 
 #: Every line family, in drawing / SVG order.
 FAMILIES = (
@@ -208,8 +210,6 @@ class LineSet:
 
 
 def _check_family(name: str) -> int:
-    from ..errors import ConfigError
-
     if name not in _CODE:
         raise ConfigError(f"unknown line family {name!r}; choose from {', '.join(FAMILIES)}")
     return _CODE[name]
@@ -217,8 +217,6 @@ def _check_family(name: str) -> int:
 
 def check_level(family: str, level) -> int:
     """``level`` as an int in 0..3 (ints or "0".."3"), else a one-line ConfigError."""
-    from ..errors import ConfigError
-
     if isinstance(level, (int, np.integer)) and not isinstance(level, bool) and 0 <= level <= 3:
         return int(level)
     if isinstance(level, str) and level.strip() in {"0", "1", "2", "3"}:
@@ -280,33 +278,56 @@ def split_runs(lines: LineSet, seg_keep: np.ndarray, min_length: float = 0.0) ->
 
     ``seg_keep`` is ``(p − c,)`` in :meth:`LineSet.segment_starts` order. A closed polyline kept
     whole stays closed; a closed polyline cut somewhere is reopened at a cut so the run through its
-    seam stays one piece. Polylines that lose no segment are kept as they are (minus the length test).
+    seam stays one piece.
     """
-    n_poly = len(lines)
-    if n_poly == 0:
+    if len(lines) == 0:
         return lines
-    offsets = lines.offsets
+    pts, segs, offsets, poly, closed = split_polylines(
+        lines.points, lines.offsets, lines.closed, seg_keep, min_length
+    )
+    if len(poly) == 0:
+        return LineSet.empty(lines.size, lines.min_length)
+    return LineSet(
+        size=lines.size,
+        points=lines.points[pts],
+        offsets=offsets,
+        family=lines.family[poly],
+        closed=closed,
+        level=lines.level[segs],
+        depth=lines.depth[pts],
+        min_length=lines.min_length,
+    )
+
+
+def split_polylines(
+    points: np.ndarray,  # (p, d)
+    offsets: np.ndarray,  # (c + 1,)
+    closed: np.ndarray,  # (c,)
+    seg_keep: np.ndarray,  # (p - c,)
+    min_length: float = 0.0,
+):
+    """Runs of kept segments as index arrays into the input (see :func:`split_runs`).
+
+    Returns ``(point_index (q,), segment_index (q − r,), offsets (r + 1,), polyline_index (r,),
+    closed (r,))`` for the r runs that are at least ``min_length`` long (in ``points`` units).
+    """
+    n_poly = len(closed)
     n_pts = np.diff(offsets)
     n_seg = n_pts - 1
     seg_off = np.concatenate([[0], np.cumsum(n_seg)]).astype(np.int64)
     seg_keep = np.asarray(seg_keep, bool)
-    kept_per_poly = (
-        np.add.reduceat(seg_keep.astype(np.int64), seg_off[:-1])
-        if len(seg_keep)
-        else (np.zeros(n_poly, np.int64))
-    )
-    kept_per_poly = np.where(n_seg > 0, kept_per_poly, 0)
+    kept_per_poly = np.bincount(
+        np.repeat(np.arange(n_poly), n_seg), weights=seg_keep, minlength=n_poly
+    ).astype(np.int64)
     whole = kept_per_poly == n_seg
     # rotate partially kept closed polylines so that they start right after a dropped segment
-    rotate = lines.closed & ~whole & (kept_per_poly > 0)
-    point_src = np.arange(len(lines.points))
+    rotate = closed & ~whole & (kept_per_poly > 0)
+    point_src = np.arange(len(points))
     seg_src = np.arange(len(seg_keep))
     if rotate.any():
         idx = np.flatnonzero(rotate)
-        dropped = ~seg_keep
-        # first dropped segment (local index) of each rotated polyline
         first_drop = np.full(n_poly, -1, np.int64)
-        g = np.flatnonzero(dropped)
+        g = np.flatnonzero(~seg_keep)
         poly_of_g = np.searchsorted(seg_off, g, side="right") - 1
         # reversed assignment leaves the smallest index per polyline
         first_drop[poly_of_g[::-1]] = (g - seg_off[poly_of_g])[::-1]
@@ -321,14 +342,10 @@ def split_runs(lines: LineSet, seg_keep: np.ndarray, min_length: float = 0.0) ->
         rep_r, rep_n = np.repeat(r, n), np.repeat(n, n)
         dst_s = _ranges(seg_off[idx], n)
         seg_src[dst_s] = seg_off[np.repeat(idx, n)] + (rep_r + 1 + local_s) % rep_n
-    points = lines.points[point_src]
     seg_keep = seg_keep[seg_src]
-    seg_level = lines.level[seg_src]
     # segment g starts at point g + poly(g)
     poly_of_seg = np.repeat(np.arange(n_poly), n_seg)
     start_pt = np.arange(len(seg_keep)) + poly_of_seg
-    d = points[start_pt + 1] - points[start_pt]
-    seg_len = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
     first_of_poly = np.zeros(len(seg_keep), bool)
     first_of_poly[seg_off[:-1][n_seg > 0]] = True
     prev_kept = np.concatenate([[False], seg_keep[:-1]]) & ~first_of_poly
@@ -336,19 +353,21 @@ def split_runs(lines: LineSet, seg_keep: np.ndarray, min_length: float = 0.0) ->
     run_id = np.cumsum(run_start) - 1
     kept = np.flatnonzero(seg_keep)
     rid = run_id[kept]
-    n_runs = int(run_start.sum())
-    run_len = np.bincount(rid, weights=seg_len[kept], minlength=n_runs)
-    good_run = run_len >= min_length
-    kept = kept[good_run[rid]]
-    rid = rid[good_run[rid]]
+    if min_length > 0 and len(kept):
+        a, b = point_src[start_pt[kept]], point_src[start_pt[kept] + 1]
+        d = points[b] - points[a]
+        seg_len = np.sqrt(np.einsum("ij,ij->i", d, d))
+        run_len = np.bincount(rid, weights=seg_len, minlength=int(run_start.sum()))
+        good = run_len[rid] >= min_length
+        kept, rid = kept[good], rid[good]
     if len(kept) == 0:
-        return LineSet.empty(lines.size, lines.min_length)
+        z = np.zeros(0, np.int64)
+        return z, z, np.zeros(1, np.int64), z, np.zeros(0, bool)
     # points: start of every kept segment, plus the end of each run's last segment
     new_run = np.ones(len(kept), bool)
     new_run[1:] = rid[1:] != rid[:-1]
     run_first = np.flatnonzero(new_run)
     run_last = np.append(run_first[1:], len(kept)) - 1
-    n_runs = len(run_first)
     seg_counts = run_last - run_first + 1
     pt_off = np.concatenate([[0], np.cumsum(seg_counts + 1)]).astype(np.int64)
     src = np.empty(int(pt_off[-1]), np.int64)
@@ -356,16 +375,5 @@ def split_runs(lines: LineSet, seg_keep: np.ndarray, min_length: float = 0.0) ->
     is_end[pt_off[1:] - 1] = True
     src[~is_end] = start_pt[kept]
     src[is_end] = start_pt[kept[run_last]] + 1
-    orig = point_src[src]
     poly = poly_of_seg[kept[run_first]]
-    closed = lines.closed[poly] & whole[poly]
-    return LineSet(
-        size=lines.size,
-        points=points[src],
-        offsets=pt_off,
-        family=lines.family[poly],
-        closed=closed,
-        level=seg_level[kept],
-        depth=lines.depth[orig],
-        min_length=lines.min_length,
-    )
+    return point_src[src], seg_src[kept], pt_off, poly, closed[poly] & whole[poly]

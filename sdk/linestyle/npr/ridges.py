@@ -27,7 +27,9 @@ def _extrema(ctx: FrameContext, sign: float, family: str, signs=None) -> Curves:
     k1 = sign * curv.k1
     strength_v = (k1 - np.abs(curv.k2)) / kappa
     strength_c = corner_values(strength_v, faces)
-    candidate = (strength_c > 0).any(axis=1)
+    # an end's strength interpolates the corners': faces below the lowest level cannot draw
+    lowest = ctx.levels.thresholds(family)[0]
+    candidate = strength_c.max(axis=1) >= lowest
     if signs is None:
         signs = orient_corners(curv.d1, faces)
     e_c = corner_values(sign * curv.dcurv[:, 0], faces) * signs

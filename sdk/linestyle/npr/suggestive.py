@@ -27,8 +27,12 @@ def suggestive_contours(ctx: FrameContext) -> Curves:
     # front-facing faces only (a corner may touch the contour)
     front = (ndotv_c > 0).any(axis=1)
     dwkr_c = corner_values(view.dwkr, faces)
-    # faces where the test cannot pass anywhere are skipped early
-    front &= (dwkr_c > 0).any(axis=1)
+    # faces where the test cannot reach the lowest level are skipped early: with n·v > 0 at the
+    # corners, an interpolated ratio never exceeds the largest corner ratio (mediant inequality)
+    lowest = ctx.levels.thresholds("suggestive")[0] * kappa * kappa
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(ndotv_c > 0, dwkr_c / ndotv_c, -np.inf)
+    front &= (ratio.max(axis=1) >= lowest) | ((ndotv_c <= 0).any(axis=1) & (dwkr_c > 0).any(axis=1))
     segs = find_segments(corner_values(view.kr, faces), ctx.topology.face_edges, front)
     if len(segs) == 0:
         return Curves.empty("suggestive")

@@ -122,6 +122,7 @@ class FacePlanes:
         inv = 1.0 / np.maximum(np.sqrt(nx * nx + ny * ny + nz * nz), 1e-300)
         self.nx, self.ny, self.nz = nx * inv, ny * inv, nz * inv
         self.d = self.nx * cx[f0] + self.ny * cy[f0] + self.nz * cz[f0]
+        self.camera_vertices = cam
         self.orthographic = bool(camera.orthographic)
         left, right, bottom, top = camera.window(size)
         width, height = size
@@ -177,7 +178,9 @@ def visible_samples(
     faces: np.ndarray,  # (m, 3)
     planes: FacePlanes,
 ) -> np.ndarray:
-    """Visibility ``(p,) bool`` of samples on faces (id test with 1-ring and 3×3, then depth)."""
+    """Visibility ``(p,) bool`` of samples on faces (depth test with a slope-scaled bias, then the
+    id test with the 1-ring and the 3×3 window)."""
+
     height, width = face_id.shape
     col = np.floor(xy[:, 0]).astype(np.int64)
     row = np.floor(xy[:, 1]).astype(np.int64)
@@ -195,6 +198,14 @@ def visible_samples(
     ok = (depth[idx][:, None] <= limit[flat]).any(axis=1)
     # the id test (1-ring in the 3×3 window) for the samples the depth test rejects
     rest = np.flatnonzero(~ok)
+    if len(rest):
+        # far behind the seen surface everywhere in the window: no neighbour of f can be seen there
+        # (the seen point of a 1-ring face lies within a few edge lengths of the sample)
+        tri = planes.camera_vertices[faces[f[rest]]]  # (r, 3, 3)
+        edge = tri - tri[:, [1, 2, 0]]
+        reach = 4.0 * np.sqrt(np.einsum("ijk,ijk->ij", edge, edge).max(axis=1))
+        nearest = limit[flat[rest]].max(axis=1)
+        rest = rest[depth[idx[rest]] - nearest <= reach]
     if len(rest):
         ids = face_id.reshape(-1)[flat[rest]]  # (r, 9)
         covered = ids >= 0
@@ -227,8 +238,10 @@ def visible_lines(
     ``buffer`` is a :class:`linestyle.raster.VisibilityBuffer` or just its ``(H, W)`` face-id image:
     depths are evaluated on the seen faces' planes where needed.
     """
+    # segments never drawn at any level are dropped before projection
+    kept = [c.split(lev >= 0, lev) for c, lev in zip(curves, levels)]
     xy, depth, offsets, closed, family, face, level = project_curves(
-        curves, levels, frame.camera, size
+        [k[0] for k in kept], [k[1] for k in kept], frame.camera, size
     )
     n_poly = len(closed)
     lines = LineSet(
