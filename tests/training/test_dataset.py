@@ -329,11 +329,15 @@ def test_real_npr_frames_are_composed_from_the_frame_layers(tmp_path):
     assert set(shot["sequence_keys"]) == {"normalisation", "npr_thresholds"}
     assert shot["normalisation"]["scales"]["dwkr"] > 0 and shot["npr_thresholds"]["kappa"] > 0
     data = lsd.open(out)
-    seq = ls.open_stage(stage)
-    maker = MapMaker(seq, SIZE, normalisation=shot["normalisation"])
+    # the stored constants round-trip through JSON into a new source (what workers and shards get)
+    info = {k: shot[k] for k in shot["sequence_keys"]}
+    source = make.NPRSource(ls.open_stage(stage), SIZE, info=json.loads(json.dumps(info)))
+    fresh = ls.open_stage(stage)
+    assert source.seq.cache[npr.levels.CACHE_KEY] == npr.levels.for_sequence(fresh)
+    assert source.maker.normalisation == MapMaker(fresh, SIZE).normalisation
     for i, (_, t) in enumerate(data.frames):
-        maps = maker.maps(t)
-        layers = npr.layers(seq, t, SIZE, buffer=maps.visibility)
+        maps_data, maps_mask, layers = source.frame(t)
+        maps = type("M", (), {"data": maps_data, "mask": maps_mask})
         quantised = {k: np.rint(np.clip(v, 0, 1) * 255).astype(np.uint8) for k, v in layers.items()}
         for label in ("sc0-rv0-ar0", "sc2-rv1-ar3", "sc3-rv3-ar3"):
             np.testing.assert_array_equal(
@@ -361,3 +365,18 @@ def test_shared_canny_pass_equals_one_skimage_canny_per_level():
         ink = fast.sum(axis=(1, 2))
         assert ink[0] > ink[3] > 0 and len(set(ink.tolist())) >= 3, ink
         assert all((fast[c] >= fast[c + 1]).all() for c in range(3))
+
+
+@pytest.mark.slow
+def test_real_npr_two_workers_and_two_shards_equal_one_run(tmp_path):
+    """Workers and shards get the normalisation and levels measured once and stored."""
+    stage = ROOT / "tests" / "data" / "robot_dance_baked.usdc"
+    plan = make.plan_dataset([stage], size=SIZE, frames="0:3")
+    make.generate(plan, tmp_path / "one")
+    make.generate(plan, tmp_path / "two", workers=2)
+    for i in range(2):
+        make.generate(plan, tmp_path / f"part{i}", shard=(i, 2))
+    make.merge([tmp_path / "part0", tmp_path / "part1"], tmp_path / "merged")
+    one = _arrays(tmp_path / "one")
+    _assert_same_frames(one, _arrays(tmp_path / "two"))
+    _assert_same_frames(one, _arrays(tmp_path / "merged"))

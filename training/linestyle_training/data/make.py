@@ -124,15 +124,27 @@ class NPRSource:
 
 
 def _set_npr_levels(seq, stored: dict) -> None:
-    """Put stored NPR levels where :func:`linestyle.npr.levels.for_sequence` finds them."""
+    """Put stored NPR levels where :func:`linestyle.npr.levels.for_sequence` finds them.
+
+    Generic over :class:`linestyle.npr.levels.Levels`' fields (the manifest holds its
+    ``dataclasses.asdict``), so a field added there round-trips without a change here.
+    """
     from linestyle.npr import levels
 
-    table = {k: (tuple(v[0]), tuple(v[1])) for k, v in stored.get("table", {}).items()}
-    seq.cache[levels.CACHE_KEY] = levels.Levels(
-        kappa=float(stored["kappa"]),
-        edge_length=float(stored["edge_length"]),
-        table=table or dict(levels.DEFAULT_LEVELS),
-    )
+    names = {f.name for f in dataclasses.fields(levels.Levels)}
+    values = {k: v for k, v in stored.items() if k in names}
+    if "table" in values:
+        values["table"] = {
+            family: tuple(tuple(row) if isinstance(row, list) else row for row in entry)
+            for family, entry in values["table"].items()
+        }
+    try:
+        seq.cache[levels.CACHE_KEY] = levels.Levels(**values)
+    except TypeError as exc:
+        raise DatasetError(
+            f"{seq.path}: the NPR levels recorded in this dataset do not fit this linestyle ({exc}); "
+            "make the dataset in a new folder"
+        ) from None
 
 
 def _jsonable(value):
