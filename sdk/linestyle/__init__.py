@@ -42,6 +42,10 @@ from .errors import (  # noqa: E402
 # The schema plugin must be registered before the first stage is opened (DESIGN §6).
 _usd.ensure_plugins()
 
+# ``linestyle.render`` is both a module and the function integrators call: bind the function now,
+# after the submodule import, so a later ``import linestyle.render`` cannot shadow it.
+from .render import render  # noqa: E402
+
 _LAZY = {
     "open_stage": ("stage", "open_stage"),
     "Sequence": ("stage", "Sequence"),
@@ -52,7 +56,6 @@ _LAZY = {
     "load_model": ("model", "load_model"),
     "Model": ("model", "Model"),
     "Keyframes": ("keyframes", "Keyframes"),
-    "render": ("render", "render"),
 }
 _SUBMODULES = {
     "curvature",
@@ -79,6 +82,7 @@ _SUBMODULES = {
 __all__ = sorted(
     list(_LAZY)
     + [
+        "render",
         "BundleError",
         "ConfigError",
         "DatasetError",

@@ -1,0 +1,158 @@
+"""Keyframe embedding on the CPU: time to convergence and final loss of
+
+* L-BFGS-B driven by the bundle's exported ONNX gradient (what the runtime does),
+* the same L-BFGS-B driven by torch autograd on the same weights (the peer),
+* gradient-free CMA-ES in the bundle's PCA subspace,
+
+on an NPR drawing of a frame with 20 % of its strokes removed. "Converged" = within 1 % of the loss
+reached after 300 iterations of the ORT L-BFGS (issue 11). Prints a table of medians over repeats.
+
+    .venv/bin/python bench/bench_embed.py [--bundle B] [--checkpoint C] [--shot S] [--frame T]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def edited_npr(seq, t, size, label="sc1-rv1-ar1", remove=0.2, seed=0):
+    """The NPR drawing of ``label`` at ``t`` with ``remove`` of its strokes deleted."""
+    import linestyle as ls
+    from linestyle.dataset import compose
+    from linestyle.testing.edits import edit_drawing
+
+    layers = ls.npr.layers(seq, t, size)
+    return edit_drawing(compose(layers, label), remove=remove, seed=seed)
+
+
+def time_to_converge(report, reference: float) -> float:
+    for loss, t in zip(report.losses, report.times, strict=False):
+        if loss <= reference * 1.01:
+            return t
+    return float("nan")
+
+
+def torch_lbfgs(checkpoint, maps, target, z0, steps):
+    """scipy L-BFGS-B with torch autograd gradients of the same blur-pyramid loss."""
+    import torch
+    from linestyle.embed import EmbedReport
+    from linestyle_export import graphs
+    from linestyle_export.checkpoint import load_checkpoint
+    from scipy.optimize import minimize
+
+    config, nets = load_checkpoint(checkpoint)
+    nets.generator.set_noise_mode("off")
+    loss_mod = graphs.embed_loss_module(nets, config).eval()
+    m = torch.from_numpy(maps.data[None])
+    tgt = torch.from_numpy(target[None, None])
+    with torch.no_grad():
+        g = nets.geometry(m)
+    start = time.perf_counter()
+    curve, stamps = [], []
+
+    def fun(z):
+        zt = torch.from_numpy(z.astype(np.float32)[None]).requires_grad_(True)
+        loss = loss_mod(g, zt, tgt, m) if config.generator_needs_maps else loss_mod(g, zt, tgt)
+        (grad,) = torch.autograd.grad(loss, zt)
+        return float(loss), grad.numpy().reshape(-1).astype(np.float64)
+
+    def cb(intermediate_result=None):
+        curve.append(float(intermediate_result.fun))
+        stamps.append(time.perf_counter() - start)
+
+    l0, _ = fun(z0.astype(np.float64))
+    curve.append(l0)
+    stamps.append(time.perf_counter() - start)
+    res = minimize(
+        fun,
+        z0.astype(np.float64),
+        jac=True,
+        method="L-BFGS-B",
+        callback=cb,
+        options={"maxiter": steps, "ftol": 1e-5, "gtol": 1e-9, "maxcor": 20},
+    )
+    return EmbedReport(
+        "torch",
+        l0,
+        float(res.fun),
+        curve,
+        stamps,
+        int(res.nfev),
+        time.perf_counter() - start,
+        int(res.nit),
+        "",
+    )
+
+
+def main() -> None:
+    import linestyle as ls
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--bundle", type=Path, default=None)
+    p.add_argument("--checkpoint", type=Path, default=None)
+    p.add_argument("--shot", type=Path, default=ROOT / "examples/shots/spot_turntable.usdc")
+    p.add_argument("--frame", type=float, default=40)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--threads", type=int, default=2)
+    args = p.parse_args()
+    bundle = args.bundle
+    if bundle is None:
+        default = ROOT / "sdk/linestyle/models/default"
+        bundle = (
+            default if (default / "manifest.json").is_file() else ROOT / "tests/data/tiny_model"
+        )
+    model = ls.load_model(bundle, threads=args.threads)
+    ckpt = args.checkpoint or Path(model.manifest.get("provenance", {}).get("checkpoint", ""))
+    seq = ls.open_stage(args.shot)
+    maps = ls.geometry_maps(seq, args.frame, size=model.size)
+    target = edited_npr(seq, args.frame, model.size)
+    from linestyle.embed import prepare_drawing
+
+    prepared = prepare_drawing(target, getattr(model, "stroke_width", None))
+    z0 = model.encode_style(prepared, maps.data)
+    ref_z, ref = model.embed(target, maps, steps=300, tolerance=0.0)
+    reference = ref.final_loss
+    rows = []
+    for name, run in [
+        ("ORT gradient L-BFGS", lambda: model.embed(target, maps, steps=100)[1]),
+        (
+            "torch autograd L-BFGS",
+            (lambda: torch_lbfgs(ckpt, maps, prepared, z0, 100)) if ckpt.is_file() else None,
+        ),
+        (
+            "gradient-free CMA-ES",
+            lambda: model.embed(target, maps, method="gradient-free", steps=60)[1],
+        ),
+    ]:
+        if run is None:
+            rows.append((name, float("nan"), float("nan"), float("nan"), "no checkpoint"))
+            continue
+        reps = [run() for _ in range(args.repeats)]
+        conv = statistics.median(time_to_converge(r, reference) for r in reps)
+        total = statistics.median(r.seconds for r in reps)
+        final = statistics.median(r.final_loss for r in reps)
+        rows.append((name, conv, total, final, f"{reps[0].evaluations} evals"))
+    print(
+        f"bundle {bundle} ({model.size[0]}x{model.size[1]}, z {model.z_dim}); shot "
+        f"{args.shot.name} frame {args.frame:g}; z0 loss {ref.z0_loss:.4f}; 300-iteration loss "
+        f"{reference:.4f}"
+    )
+    print(f"{'method':<24}{'converged s':>12}{'total s':>10}{'final loss':>12}  note")
+    for name, conv, total, final, note in rows:
+        print(f"{name:<24}{conv:>12.2f}{total:>10.2f}{final:>12.4f}  {note}")
+    ort, tch = rows[0][1], rows[1][1]
+    if np.isfinite(ort) and np.isfinite(tch):
+        print(f"ratio torch / ORT time to convergence: {tch / ort:.2f}")
+    print(json.dumps({"reference": reference, "rows": rows}, default=float))
+
+
+if __name__ == "__main__":
+    main()

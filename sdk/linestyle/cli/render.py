@@ -1,0 +1,292 @@
+"""``linestyle render``: the whole shot, from keyframes to PNG frames and a preview."""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+
+import click
+
+from ..errors import DrawingError, OutputError
+from . import camera_option, frames_option, parse_size_option, quiet, renderer_option
+
+log = logging.getLogger(__name__)
+
+
+def _parse_keyframe(text: str) -> tuple[float, Path]:
+    if "=" not in text:
+        raise click.BadParameter(f"{text!r} is not T=drawing.png", param_hint="--keyframe")
+    t, path = text.split("=", 1)
+    try:
+        return float(t), Path(path)
+    except ValueError:
+        raise click.BadParameter(f"{t!r} is not a frame number", param_hint="--keyframe") from None
+
+
+def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path | None, report=None):
+    """Embed each (time, drawing path) once; codes are cached by drawing content, frame, size and model.
+
+    Returns :class:`linestyle.Keyframes`.
+    """
+    import numpy as np
+
+    from ..imaging import atomic_write
+    from ..keyframes import Keyframes
+    from ..maps import MapMaker
+    from ..render import content_hash, model_fingerprint
+
+    keys = Keyframes()
+    maker = None
+    for t, path in pairs:
+        t = seq.check_time(t)
+        if not Path(path).is_file():
+            raise DrawingError(f"{path}: keyframe drawing not found (frame {t:g}); check the path")
+        digest = content_hash(path)
+        key = f"{digest[:16]}-{model_fingerprint(model)[:12]}-{t:g}-{size[0]}x{size[1]}"
+        cached = cache_dir / f"{key}.npy" if cache_dir is not None else None
+        if cached is not None and cached.is_file():
+            z = np.load(cached)
+        else:
+            from ..imaging import read_drawing
+
+            maker = maker or MapMaker(seq, size, renderer=renderer)
+            maps = maker.maps(t)
+            drawing = read_drawing(path, size=size)
+            z, rep = model.embed(drawing, maps)
+            if report is not None:
+                report(t, path, rep)
+            if cached is not None:
+                with atomic_write(cached) as f:
+                    np.save(f, np.asarray(z, np.float32))
+        keys.add(t, np.asarray(z, np.float32), drawing=str(path), drawing_hash=digest)
+    return keys
+
+
+@click.command("render")
+@click.argument("stage", type=click.Path(path_type=Path))
+@click.option(
+    "-o",
+    "--output",
+    "out",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="Output folder for the frames.",
+)
+@click.option(
+    "--model",
+    "model_path",
+    default=None,
+    type=click.Path(path_type=Path),
+    help="Model bundle (folder or .zip); default the bundled model.",
+)
+@camera_option
+@click.option("--size", default=None, metavar="N|WxH", help="Output size (default: the model's).")
+@frames_option
+@click.option(
+    "--step",
+    default=1,
+    show_default=True,
+    type=click.IntRange(1, 8),
+    help="Render on twos (2) or threes (3): each drawing is held that many frames.",
+)
+@click.option(
+    "--keyframe",
+    "keyframes",
+    multiple=True,
+    metavar="T=DRAWING",
+    help="A keyframe drawing at frame T (repeatable). Default: the shot's sidecar keyframes.",
+)
+@click.option(
+    "--style",
+    default=None,
+    metavar="PRESET",
+    help="A style preset of the bundle (e.g. sc2-rv1-ar0) when there are no keyframes.",
+)
+@click.option(
+    "--preview",
+    default=None,
+    type=click.Path(path_type=Path),
+    help="Also write a preview animation (.gif or .mp4).",
+)
+@click.option("--resume", is_flag=True, help="Skip frames whose PNG already exists.")
+@click.option("--transparent", is_flag=True, help="Black ink on a transparent background.")
+@renderer_option
+@click.option("--threads", default=0, type=int, help="ONNX Runtime threads (0: all cores).")
+@click.option(
+    "--batch",
+    default=8,
+    show_default=True,
+    type=click.IntRange(1, 64),
+    help="Frames per generator call.",
+)
+@click.option(
+    "--stroke-style",
+    default=None,
+    metavar="STYLE",
+    help="Vectorise each frame and redraw its strokes in a stroke style (generic, jaggy, brushy).",
+)
+@click.option("--svg", is_flag=True, help="Also write each frame's strokes as frame.NNNN.svg.")
+@click.option(
+    "--usd-curves",
+    default=None,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Also write the strokes of every frame as time-sampled USD BasisCurves (.usda).",
+)
+@click.option("--boil", is_flag=True, help="Stroke styles: no stroke identity across frames.")
+def render_command(
+    stage,
+    out,
+    model_path,
+    camera,
+    size,
+    frames,
+    step,
+    keyframes,
+    style,
+    preview,
+    resume,
+    transparent,
+    renderer,
+    threads,
+    batch,
+    stroke_style=None,
+    svg=False,
+    usd_curves=None,
+    boil=False,
+):
+    """Render every frame of STAGE in the style of its keyframes.
+
+    Keyframes come from --keyframe, else from the shot's sidecar layer (`linestyle keyframes add`),
+    else the bundle's default style. Frames are named by time code (frame.0001.png) and written
+    atomically; --frames chunks with --resume are safe to run as many farm tasks at once and give the
+    same bytes as one run.
+
+    \b
+    Examples:
+      linestyle render examples/shots/cesiumman_walk_skel.usdc -o out/walk --preview out/walk.gif
+      linestyle render shot.usd -o out/ --keyframe 12=key12.png --keyframe 40=key40.png --step 2
+      linestyle render shot.usd -o out/ --frames 1:24 --resume      # one farm chunk
+      linestyle render shot.usd -o out/ --stroke-style brushy --svg --usd-curves out/lines.usda
+    """
+    from ..imaging import write_drawing
+    from ..model import load_model
+    from ..render import RenderStats, frame_filename, hold_times, render
+    from ..stage import open_stage
+
+    seq = open_stage(stage, camera=camera)
+    model = load_model(model_path, threads=threads or None)
+    size = parse_size_option(size) if size else tuple(model.size)
+    times = seq.select(frames)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".linestyle-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise OutputError(
+            f"{out}: cannot write frames here ({exc.strerror}); choose -o elsewhere"
+        ) from None
+    pairs = [_parse_keyframe(k) for k in keyframes]
+    for t, _ in pairs:
+        seq.check_time(t)
+    keys = None
+    if pairs:
+
+        def report(t, path, rep):
+            if not quiet():
+                loss = getattr(rep, "final_loss", None)
+                click.echo(
+                    f"embedded {path} at frame {t:g}"
+                    + (f" (loss {loss:.4g})" if loss is not None else ""),
+                    err=True,
+                )
+
+        keys = embed_keyframe_drawings(
+            seq, model, pairs, size, renderer, out / ".linestyle-cache", report
+        )
+    if seq.camera_path is None:
+        log.info("%s: no camera in the stage; using an automatic camera", stage)
+
+    todo = times
+    if resume:
+        todo = [t for t in times if not (out / frame_filename(t)).is_file()]
+        skipped = len(times) - len(todo)
+        if skipped and not quiet():
+            click.echo(f"resume: {skipped} of {len(times)} frames already written", err=True)
+    stats = RenderStats()
+    start = time.perf_counter()
+    written = []
+    if todo:
+        holds = hold_times(seq, todo, step)
+        needed = sorted(set(holds.values()))
+        frames_iter = render(
+            seq,
+            model,
+            keys,
+            size=size,
+            times=needed,
+            renderer=renderer,
+            batch=batch,
+            style=style,
+            stats=stats,
+        )
+        strokes_out = None
+        if stroke_style or svg or usd_curves:
+            from ..strokes.pipeline import RenderStrokes
+
+            strokes_out = RenderStrokes(
+                seq, size, stroke_style, out if svg else None, usd_curves, boil, renderer, holds
+            )
+            frames_iter = strokes_out.wrap(frames_iter)
+        with click.progressbar(
+            length=len(todo), label="rendering", show_pos=True, hidden=quiet()
+        ) as bar:
+            for t, drawing in frames_iter:
+                for u in (u for u in todo if holds[u] == t):
+                    path = out / frame_filename(u)
+                    write_drawing(path, drawing, transparent=transparent)
+                    written.append(path)
+                    bar.update(1)
+        if strokes_out is not None:
+            strokes_out.finish(todo)
+    elapsed = time.perf_counter() - start
+    if preview is not None:
+        from ..imaging import read_drawing
+
+        _write_preview(
+            preview, [read_drawing(out / frame_filename(t)) for t in times], seq.fps, step
+        )
+    if not quiet():
+        fps = len(written) / elapsed if elapsed > 0 and written else 0.0
+        click.echo(
+            f"wrote {len(written)} frames to {out} ({fps:.1f} frames/s)"
+            + (f"; preview {preview}" if preview else ""),
+            err=True,
+        )
+
+
+def _write_preview(path: Path, drawings, fps: float, step: int = 1) -> None:
+    """A GIF (or MP4 when imageio's ffmpeg plugin is installed) of the frames, atomically."""
+    import imageio.v3 as iio
+    import numpy as np
+
+    from ..imaging import atomic_write, to_uint8
+
+    frames = [to_uint8(1.0 - np.clip(d, 0, 1)) for d in drawings]
+    suffix = path.suffix.lower()
+    if suffix not in (".gif", ".mp4"):
+        raise OutputError(f"{path}: the preview must be a .gif or .mp4 file")
+    with atomic_write(path) as f:
+        if suffix == ".gif":
+            iio.imwrite(f, np.stack(frames), extension=".gif", duration=1000.0 / fps, loop=0)
+        else:
+            try:
+                iio.imwrite(f, np.stack(frames), extension=".mp4", fps=fps)
+            except Exception as exc:  # imageio-ffmpeg missing
+                raise OutputError(
+                    f"{path}: cannot write MP4 ({exc}); install imageio-ffmpeg or use .gif"
+                ) from None
+
+
+command = render_command

@@ -1,0 +1,238 @@
+"""Render a whole shot: keyframe codes → per-frame style codes → drawings, through ONNX Runtime.
+
+``render(seq, model, keyframes, size)`` is the integrators' API: an iterator of ``(time, drawing)``.
+g = GeoNet(maps) is computed once per frame and cached on the sequence (replacing a keyframe re-renders
+the shot without touching the geometry); generation is batched; inference never uses random noise (the
+exported generator has noise off), so a constant style gives a stable animation.
+
+The CLI (``linestyle render``) adds files: one PNG per frame named by time code, written atomically,
+``--resume`` to skip finished frames, chunks (``--frames``) that are byte-identical to a single run, and a
+preview GIF.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import time as _time
+from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Sequence as SequenceABC
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+__all__ = ["GeometryCache", "RenderStats", "frame_filename", "render", "resolve_keyframes"]
+
+
+@dataclass
+class RenderStats:
+    """Seconds spent per stage of a render (for the benchmark and the progress line)."""
+
+    frames: int = 0
+    maps: float = 0.0
+    geonet: float = 0.0
+    generate: float = 0.0
+    cached_geometry: int = 0
+    extra: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        return {
+            "frames": self.frames,
+            "maps_s": self.maps,
+            "geonet_s": self.geonet,
+            "generate_s": self.generate,
+            "cached_geometry": self.cached_geometry,
+            **self.extra,
+        }
+
+
+class GeometryCache:
+    """Per-frame maps and g = GeoNet(maps) of one sequence at one size, for one model.
+
+    Lives in ``seq.cache`` so every render of the sequence (a studio session, a re-render after a keyframe
+    changed) reuses it.
+    """
+
+    def __init__(self, seq, model, size: tuple[int, int], renderer: str = "auto"):
+        from .maps import MapMaker
+
+        self.seq = seq
+        self.model = model
+        self.size = tuple(size)
+        self.maker = MapMaker(seq, self.size, renderer=renderer)
+        self._maps: dict[float, np.ndarray] = {}
+        self._g: dict[float, np.ndarray] = {}
+
+    @classmethod
+    def of(cls, seq, model, size, renderer="auto") -> GeometryCache:
+        key = ("render", "geometry", id(model), tuple(size), renderer)
+        cache = seq.cache.get(key)
+        if cache is None:
+            cache = cls(seq, model, size, renderer)
+            seq.cache[key] = cache
+        return cache
+
+    def maps(self, t: float) -> np.ndarray:
+        if t not in self._maps:
+            self._maps[t] = self.maker.maps(t).data
+        return self._maps[t]
+
+    def geometry(self, times: SequenceABC[float], stats: RenderStats | None = None) -> np.ndarray:
+        """g for each time, (B, C, h, w), computing the missing ones in one batch."""
+        missing = [t for t in times if t not in self._g]
+        if missing:
+            t0 = _time.perf_counter()
+            batch = np.stack([self.maps(t) for t in missing])
+            t1 = _time.perf_counter()
+            if getattr(self.model, "uses_geometry", True):
+                g = self.model.encode_geometry(batch)
+            else:  # the vanilla baseline starts from a constant
+                g = [None] * len(missing)
+            t2 = _time.perf_counter()
+            for t, gi in zip(missing, g, strict=True):
+                self._g[t] = gi
+            if stats is not None:
+                stats.maps += t1 - t0
+                stats.geonet += t2 - t1
+        if stats is not None:
+            stats.cached_geometry += len(times) - len(missing)
+        gs = [self._g[t] for t in times]
+        return None if gs[0] is None else np.stack(gs)
+
+    def maps_batch(self, times: SequenceABC[float]) -> np.ndarray:
+        return np.stack([self.maps(t) for t in times])
+
+
+def frame_filename(t: float, prefix: str = "frame", ext: str = "png") -> str:
+    """``frame.0012.png`` for integer time codes, ``frame.0012.500.png`` for fractional ones."""
+    if float(t).is_integer():
+        return f"{prefix}.{int(t):04d}.{ext}"
+    whole, frac = f"{t:.3f}".split(".")
+    return f"{prefix}.{int(whole):04d}.{frac}.{ext}"
+
+
+def resolve_keyframes(seq, model, keyframes=None, style: str | None = None):
+    """Keyframes to use: the given ones, else the shot's sidecar, else a bundle preset (``style`` or the
+    bundle's default), held over the whole shot."""
+    from .keyframes import Keyframes
+
+    if keyframes is not None and not isinstance(keyframes, Keyframes):
+        keyframes = Keyframes(dict(keyframes))
+    if keyframes is not None and len(keyframes):
+        return keyframes
+    if style is None:
+        from .usd import load_keyframes
+
+        stored = load_keyframes(seq.path)
+        if stored is not None and len(stored):
+            log.info("%s: using %d keyframes from the sidecar", seq.path, len(stored))
+            return stored
+    return Keyframes({float(seq.time_codes[0]): preset_code(model, style)})
+
+
+def preset_code(model, style: str | None = None) -> np.ndarray:
+    """The code of a named style preset of the bundle (default: the bundle's default preset)."""
+    from .errors import BundleError
+
+    name = style or model.default_preset
+    if name is None or name not in model.presets:
+        known = ", ".join(sorted(model.presets)[:8]) or "none"
+        raise BundleError(
+            f"{model.path}: no style preset {name!r} in this bundle (presets: {known}); "
+            "pick one with --style or give keyframes"
+        )
+    return np.asarray(model.presets[name], dtype=np.float32)
+
+
+def model_fingerprint(model) -> str:
+    """A short hash that changes whenever the bundle's files change (cache keys of embedded codes)."""
+    import json
+
+    files = model.manifest.get("files", model.manifest)
+    return hashlib.sha256(json.dumps(files, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def render(
+    seq,
+    model,
+    keyframes=None,
+    size: tuple[int, int] | None = None,
+    times: Iterable[float] | None = None,
+    step: int = 1,
+    renderer: str = "auto",
+    batch: int = 8,
+    style: str | None = None,
+    on_frame: Callable[[float, np.ndarray, RenderStats], None] | None = None,
+    stats: RenderStats | None = None,
+) -> Iterator[tuple[float, np.ndarray]]:
+    """Generate every frame of a shot: an iterator of ``(time, drawing (H,W) float32 ink=1)``.
+
+    Parameters
+    ----------
+    seq : :class:`linestyle.Sequence`.
+    model : a :class:`linestyle.Model` (``linestyle.load_model()``).
+    keyframes : :class:`linestyle.Keyframes` or ``{time: z}``; default the shot's sidecar, else the
+        bundle's default style preset (or ``style``).
+    size : (width, height); default the model's resolution.
+    times : time codes to render (default all); ``step=2`` renders on twos — each drawing is held for
+        two frames, as hand animation often is.
+    batch : frames per ONNX Runtime call.
+    on_frame : called as ``on_frame(t, drawing, stats)`` after each frame (progress for integrators).
+    """
+    size = tuple(size or model.size)
+    keys = resolve_keyframes(seq, model, keyframes, style)
+    keys.check_z_dim(model.z_dim, str(model.path))
+    keys.check_shot(seq)
+    times = list(seq.time_codes if times is None else [seq.check_time(t) for t in times])
+    holds = hold_times(seq, times, step)
+    drawn_times = sorted(set(holds.values()))
+    cache = GeometryCache.of(seq, model, size, renderer)
+    stats = stats if stats is not None else RenderStats()
+    drawn: dict[float, np.ndarray] = {}
+    pending = list(times)
+    for start in range(0, len(drawn_times), batch):
+        chunk = drawn_times[start : start + batch]
+        g = cache.geometry(chunk, stats)
+        z = keys.codes_at(chunk)
+        t0 = _time.perf_counter()
+        maps = cache.maps_batch(chunk) if getattr(model, "needs_maps", True) else None
+        out = model.generate(g, z, maps)
+        stats.generate += _time.perf_counter() - t0
+        for t, d in zip(chunk, out, strict=True):
+            drawn[t] = np.asarray(d, dtype=np.float32)
+        # Yield every frame whose hold frame is ready, in order.
+        while pending and holds[pending[0]] in drawn:
+            t = pending.pop(0)
+            drawing = drawn[holds[t]]
+            stats.frames += 1
+            if on_frame is not None:
+                on_frame(t, drawing, stats)
+            yield t, drawing
+        # Forget drawings no pending frame holds any more.
+        needed = {holds[t] for t in pending}
+        for t in list(drawn):
+            if t not in needed:
+                del drawn[t]
+
+
+def hold_times(seq, times, step: int = 1) -> dict[float, float]:
+    """The frame whose drawing each time shows when rendering on ``step`` s.
+
+    The grid is anchored on the shot's first time code, not on the selection, so ``--frames`` chunks
+    of a farm render hold the same drawings as one run over the whole shot.
+    """
+    step = max(1, int(step))
+    index = {t: i for i, t in enumerate(seq.time_codes)}
+    return {t: seq.time_codes[index[t] - index[t] % step] for t in times}
+
+
+def content_hash(path: str | Path) -> str:
+    """sha256 of a file's bytes (keyframe drawings are embedded once per content)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
