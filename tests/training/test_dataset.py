@@ -123,7 +123,7 @@ def _cli(args, env_extra=None):
 def test_resume_after_a_kill_leaves_a_correct_duplicate_free_set(full, stage, tmp_path):
     out = tmp_path / "killed"
     args = ["-q", "dataset", str(stage), "-o", str(out), "--size", "64", "--source", "synthetic"]
-    cmd, env = _cli(args, {"LINESTYLE_SYNTHETIC_DELAY": "0.4"})
+    cmd, env = _cli(args, {"LINESTYLE_SYNTHETIC_DELAY": "0.6"})
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     manifest = out / "manifest.json"
     deadline = time.monotonic() + 60
