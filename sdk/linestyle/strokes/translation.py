@@ -357,6 +357,10 @@ def translate_controls(
     return translator.translate_controls(control, k, mode, soft, rcond)
 
 
+# _lengths, _total_turning, _cut and _rejoin are also used by .pipeline (the frame-coherent
+# restyler): keep their signatures.
+
+
 def _cut(stroke: Stroke, pieces: int) -> tuple[list[Stroke], np.ndarray]:
     """Cut a stroke into ``pieces`` overlapping pieces; returns them and their arc intervals."""
     pts, thick = stroke.points, stroke.thickness
