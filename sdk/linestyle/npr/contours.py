@@ -126,23 +126,7 @@ def contours(ctx: FrameContext) -> Curves:
     silhouette = sf * sg < 0
     front = np.where(sf > 0, f, g)[silhouette]
     hard = from_edges("contours", edges[silhouette], front, ctx.vertices)
-    return _concat(smooth, hard)
-
-
-def _concat(a: Curves, b: Curves) -> Curves:
-    if b.segment_count == 0:
-        return a
-    if a.segment_count == 0:
-        return b
-    return Curves(
-        a.family,
-        np.concatenate([a.points, b.points]),
-        np.concatenate([a.offsets, b.offsets[1:] + len(a.points)]),
-        np.concatenate([a.closed, b.closed]),
-        np.concatenate([a.face, b.face]),
-        np.concatenate([a.strength, b.strength]),
-        np.concatenate([a.weight, b.weight]),
-    )
+    return Curves.concat([smooth, hard])
 
 
 def boundaries(ctx: FrameContext) -> Curves:

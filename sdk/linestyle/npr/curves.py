@@ -64,6 +64,29 @@ class Curves:
             z,
         )
 
+    @classmethod
+    def concat(cls, parts: list[Curves]) -> Curves:
+        """Curves of one family one after another (chains are not joined)."""
+        family = parts[0].family if parts else ""
+        parts = [p for p in parts if p.segment_count]
+        if not parts:
+            return cls.empty(family)
+        if len(parts) == 1:
+            return parts[0]
+        offsets, base = [np.zeros(1, np.int64)], 0
+        for p in parts:
+            offsets.append(p.offsets[1:] + base)
+            base += len(p.points)
+        return cls(
+            parts[0].family,
+            np.concatenate([p.points for p in parts]),
+            np.concatenate(offsets),
+            np.concatenate([p.closed for p in parts]),
+            np.concatenate([p.face for p in parts]),
+            np.concatenate([p.strength for p in parts]),
+            np.concatenate([p.weight for p in parts]),
+        )
+
     def split(self, seg_keep: np.ndarray, *seg_arrays: np.ndarray):
         """The runs of kept segments as new curves (and the matching rows of ``seg_arrays``)."""
         seg_keep = np.asarray(seg_keep, bool)
