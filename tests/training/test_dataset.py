@@ -380,3 +380,11 @@ def test_real_npr_two_workers_and_two_shards_equal_one_run(tmp_path):
     one = _arrays(tmp_path / "one")
     _assert_same_frames(one, _arrays(tmp_path / "two"))
     _assert_same_frames(one, _arrays(tmp_path / "merged"))
+
+
+def test_preview_contact_sheet(full, tmp_path):
+    from linestyle.imaging import read_drawing
+
+    sheet = read_drawing(make.preview(full, tmp_path / "sheet.png"))
+    assert sheet.shape == (64 + 4, 8 * (64 + 4))
+    assert sheet[:, 68:].max() > 0.9  # strokes are black on white

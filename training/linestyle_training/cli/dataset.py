@@ -102,6 +102,14 @@ class _Bar:
 @click.option(
     "--keep-layers", is_flag=True, help="Also store the 13 NPR layers each drawing is made of."
 )
+@click.option(
+    "--preview",
+    default=None,
+    metavar="PNG",
+    help="Also write a contact sheet (per shot: shading, "
+    + ", ".join(("sc0-rv0-ar0", "sc3-rv3-ar3", "canny0", "…"))
+    + ").",
+)
 @click.option("--source", default="npr", hidden=True, help="Frame source (npr, synthetic).")
 def command(
     stages,
@@ -115,6 +123,7 @@ def command(
     renderer,
     subdivide,
     keep_layers,
+    preview,
     source,
 ):
     """Make the training set of one or more shots: per frame the six geometry maps, the 64 NPR
@@ -127,6 +136,7 @@ def command(
     \b
     Examples:
       linestyle-train dataset examples/shots/*.usdc -o data/ --size 256 --workers 2
+      linestyle-train dataset shot.usdc -o data/ --frames 1:48 --preview sheet.png
       linestyle-train dataset shot.usdc -o part0/ --shard 0/2     # on machine 1
       linestyle-train dataset shot.usdc -o part1/ --shard 1/2     # on machine 2
       linestyle-train dataset-merge part0/ part1/ -o data/
@@ -164,6 +174,9 @@ def command(
     finally:
         bar.close()
     _summary(manifest, output)
+    if preview:
+        make.preview(output, preview)
+        log.info("contact sheet: %s", preview)
 
 
 def _summary(manifest: dict, output) -> None:

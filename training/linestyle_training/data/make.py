@@ -614,6 +614,43 @@ def _close_sources() -> None:
     _STATE.get("sources", {}).clear()
 
 
+# -- looking at it --------------------------------------------------------------------------------
+PREVIEW_LABELS = (
+    "sc0-rv0-ar0",
+    "sc3-rv0-ar0",
+    "sc0-rv3-ar0",
+    "sc0-rv0-ar3",
+    "sc3-rv3-ar3",
+    "canny0",
+    "canny3",
+)
+
+
+def preview(
+    folder: str | os.PathLike | Sequence, path: str | os.PathLike, per_shot: int = 1
+) -> Path:
+    """A contact sheet PNG: per shot, the middle frame's shading and a few labelled drawings."""
+    from linestyle.dataset import open as open_dataset
+    from linestyle.imaging import write_png
+
+    data = open_dataset(folder)
+    rows = []
+    for shot in data.shots:
+        ids = data.shot_frames(shot)
+        for j in range(per_shot):
+            if not ids:
+                break
+            i = ids[min(len(ids) - 1, (j + 1) * len(ids) // (per_shot + 1))]
+            maps, mask = data.maps(i)
+            tiles = [np.where(mask, 0.2 + 0.8 * np.clip(maps[0], 0, 1), 1.0)]
+            tiles += [1.0 - data.drawing(i, label) for label in PREVIEW_LABELS]
+            tiles = [np.pad(t, 2, constant_values=0.6) for t in tiles]
+            rows.append(np.concatenate(tiles, axis=1))
+    if not rows:
+        raise DatasetError(f"{data.folders[0]}: no frame to preview yet")
+    return write_png(path, to_uint8(np.concatenate(rows, axis=0)))
+
+
 # -- merging shards -------------------------------------------------------------------------------
 def merge(folders: Sequence[str | os.PathLike], out: str | os.PathLike) -> dict:
     """Merge shard folders of one dataset into ``out`` (new, empty, or a part of the same dataset).
