@@ -57,6 +57,9 @@ def stamp(
     width = default_width(size) if width is None else float(width)
     start = np.asarray(start, np.float64).reshape(-1, 2)
     end = np.asarray(end, np.float64).reshape(-1, 2)
+    finite = np.isfinite(start).all(axis=1) & np.isfinite(end).all(axis=1)
+    index = np.flatnonzero(finite)
+    start, end = start[index], end[index]
     k = len(start)
     empty = Stamp(
         tuple(size), np.zeros(0, np.int64), np.zeros(0, np.float32), np.zeros(0, np.int64)
@@ -103,7 +106,7 @@ def stamp(
     dist = np.sqrt(dx * dx + dy * dy)
     cov = np.clip(radius - dist, 0.0, 1.0).astype(np.float32)
     inside = cov > 0
-    return Stamp(tuple(size), (py * w_img + px)[inside], cov[inside], seg[owner][inside])
+    return Stamp(tuple(size), (py * w_img + px)[inside], cov[inside], index[seg[owner][inside]])
 
 
 def draw(

@@ -203,3 +203,25 @@ def test_unknown_family_and_level_raise_config_errors(sphere):
         npr.extract(seq, 0, SIZE, levels={"ridges": 4})
     with pytest.raises(ConfigError, match="unknown level"):
         lines.at_level("ridges", "high")
+
+
+def test_degenerate_faces_and_isolated_vertices_do_not_break_extraction():
+    s = shapes.icosphere(1.0, 3)
+    vertices = np.concatenate([s.vertices, [[5.0, 5.0, 5.0]]])  # an isolated vertex
+    faces = np.concatenate([s.faces, [[0, 0, 1], [2, 3, 3]]])  # zero-area faces
+    seq = _seq(vertices, faces, (0.0, 0.0, 4.0))
+    lines = npr.extract(seq, 0, SIZE, lines=("contours", "suggestive", "ridges", "apparent"))
+    assert np.isfinite(lines.points).all()
+    assert len(lines.of("contours")) >= 1
+    ink = npr.draw(lines)
+    assert np.isfinite(ink).all() and ink.max() <= 1.0
+
+
+def test_drawing_ignores_non_finite_points():
+    from linestyle.npr.draw import stamp
+
+    start = np.array([[1.0, 1.0], [np.nan, 2.0], [3.0, 3.0]])
+    end = np.array([[10.0, 1.0], [5.0, 5.0], [np.inf, 3.0]])
+    st = stamp(start, end, (16, 16), 1.0)
+    assert set(st.segment.tolist()) == {0}
+    assert st.render().sum() > 8.0
