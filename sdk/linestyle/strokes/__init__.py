@@ -10,6 +10,7 @@ training lines in its own style and applying the same weights to those lines in 
 >>> import linestyle.strokes as st
 >>> out = st.translate(strokes, source="generic", target="brushy", k=6)   # doctest: +SKIP
 >>> svg = st.render_svg(out, size=(512, 512))                             # doctest: +SKIP
+>>> strokes = st.vectorise(drawing)            # raster (H, W) ink → strokes  # doctest: +SKIP
 
 The shipped default style set (``generic``, ``jaggy``, ``brushy``) is a synthetic stand-in for an
 artist-drawn set (:mod:`.stylisers`); see docs/strokes.md.
@@ -49,6 +50,7 @@ from .translation import (
     translate,
     translate_controls,
 )
+from .vectorise import vectorise
 
 __all__ = [
     "AMPLIFY_ANGLES",
@@ -81,4 +83,5 @@ __all__ = [
     "strokes_from_controls",
     "to_beziers",
     "turning_angles",
+    "vectorise",
 ]

@@ -52,6 +52,7 @@ from .vectorise import vectorise
 __all__ = [
     "IMAGE_SUFFIXES",
     "Restyler",
+    "RenderStrokes",
     "SequenceMotion",
     "frame_images",
     "read_strokes",
@@ -365,3 +366,86 @@ def _svg_size(root, strokes: Sequence[Stroke]) -> tuple[int, int]:
         hi = np.max([s.points.max(axis=0) + s.thickness.max() for s in strokes], axis=0)
         return int(np.ceil(hi[0])) + 1, int(np.ceil(hi[1])) + 1
     return 256, 256
+
+
+class RenderStrokes:
+    """The stroke outputs of ``linestyle render``: restyled frames, SVGs, a USD curves layer.
+
+    :meth:`wrap` sits between :func:`linestyle.render` and the frame writer: it vectorises each
+    generated drawing, tracks its strokes with the shot's motion vectors, translates them into
+    ``style`` (None: keeps the drawing) and yields the drawing to write; it writes
+    ``frame.NNNN.svg`` beside the PNGs when ``svg_dir`` is set (for every frame that holds the
+    drawing, as with ``--step``), and keeps the strokes for :meth:`finish`, which writes the
+    ``UsdGeomBasisCurves`` layer.
+    """
+
+    def __init__(
+        self,
+        seq,
+        size: tuple[int, int],
+        style: str | None = None,
+        svg_dir: str | Path | None = None,
+        usd_path: str | Path | None = None,
+        boil: bool = False,
+        renderer: str = "auto",
+        holds: dict | None = None,
+        **restyler_options,
+    ):
+        self.seq = seq
+        self.size = tuple(size)
+        self.style = style
+        self.svg_dir = Path(svg_dir) if svg_dir is not None else None
+        self.usd_path = Path(usd_path) if usd_path is not None else None
+        self.holds = holds
+        self.restyler = Restyler(style, boil=boil, **restyler_options)
+        self.motion = SequenceMotion(seq, self.size, renderer)
+        self.strokes: dict[float, list[Stroke]] = {}
+        self._previous: float | None = None
+
+    def wrap(
+        self, frames: Iterable[tuple[float, np.ndarray]]
+    ) -> Iterator[tuple[float, np.ndarray]]:
+        from ..imaging import atomic_write
+        from ..render import frame_filename
+        from .render import rasterise, render_svg
+
+        for t, drawing in frames:
+            mv = self.motion(self._previous, t) if self._previous is not None else None
+            self._previous = t
+            strokes = self.restyler.drawing(drawing, mv)
+            self.strokes[t] = strokes
+            if self.svg_dir is not None:
+                shown = [u for u, h in (self.holds or {t: t}).items() if h == t] or [t]
+                text = render_svg(strokes, self.size)
+                for u in shown:
+                    with atomic_write(self.svg_dir / frame_filename(u, ext="svg"), "w") as f:
+                        f.write(text)
+            if self.style is not None:
+                drawing = (
+                    rasterise(strokes, self.size)
+                    if strokes
+                    else np.zeros_like(np.asarray(drawing, np.float32))
+                )
+            yield t, drawing
+
+    def finish(self, times: Sequence[float] | None = None) -> Path | None:
+        """Write the USD curves layer (one sample per frame of ``times``, default every frame
+        drawn); returns its path, or None without ``usd_path``."""
+        self.motion.close()
+        if self.usd_path is None or not self.strokes:
+            return None
+        from ..usd.curves import write_curves
+
+        holds = self.holds or {t: t for t in self.strokes}
+        times = list(times) if times is not None else sorted(self.strokes)
+        frames = [
+            (u, self.strokes[holds.get(u, u)]) for u in times if holds.get(u, u) in self.strokes
+        ]
+        return write_curves(
+            self.usd_path,
+            frames,
+            self.size,
+            lambda t: self.seq.frame(t).camera,
+            fps=self.seq.fps,
+            up_axis=str(getattr(self.seq, "up_axis", "Y")),
+        )

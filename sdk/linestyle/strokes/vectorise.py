@@ -21,7 +21,8 @@ and the SVG / USD outputs need its lines as strokes. :func:`vectorise` does
    branches are paired greedily, straightest continuation first, while the turn is at most
    ``max_turn`` degrees. A T-junction therefore continues the bar and ends the stem at the bar.
 5. **Smoothing** each stroke with a Gaussian along its length (odd reflection at the ends, so
-   end points and straight runs stay put; periodic on closed strokes).
+   end points and straight runs stay put; periodic on closed strokes), moving no point by more
+   than ¾ px: pixel staircases flatten, sharp corners stay sharp.
 6. **Thickness** from the distance transform of the ink: the full width at a skeleton pixel is
    ``2·edt − 1`` (an anti-aliased line of width w thresholded at ½ covers pixel centres within
    w/2 of its axis, whose distance to the nearest paper pixel centre is about w/2 + ½), smoothed
@@ -45,6 +46,8 @@ from ..errors import DrawingError
 from .bspline import Stroke
 
 __all__ = ["SkeletonGraph", "skeleton_graph", "thin", "vectorise"]
+
+MAX_SHIFT = 0.75  # px: the most smoothing may move a skeleton point
 
 # 3×3 neighbourhood code: bit 0 = E, then counter-clockwise (NE, N, NW, W, SW, S, SE).
 _CODE_MASK = np.array([[8, 4, 2], [16, 0, 1], [32, 64, 128]], dtype=np.uint8)
@@ -323,7 +326,8 @@ def vectorise(
     threshold : ink level that counts as line
     spur_length : branches with a free end shorter than this (px) plus the local stroke radius,
         hanging off a junction of three or more branches, are removed
-    max_turn : largest turn (degrees) a stroke may take through a junction
+    max_turn : largest turn (degrees) a stroke may take through a junction of three or more
+        branches (where only two branches meet they are always joined: a corner)
     smooth : Gaussian sigma (in skeleton pixels) of position and width smoothing; 0 disables
     min_length : strokes shorter than this (px) are dropped
     tangent_span : arc range (px from the junction) over which a branch's tangent is measured
@@ -374,6 +378,8 @@ def vectorise(
         live_ends = ends[alive].ravel()
         return np.bincount(live_ends[live_ends >= 0], minlength=n_junctions)
 
+    pruned: dict[int, list[np.ndarray]] = {}  # junction → free ends of its removed spurs
+    joint = jxy.copy()  # where strokes passing a junction go through it
     # Spur pruning (two passes: removing a spur can expose no new one of the same junction).
     for _ in range(2):
         val = valence()
@@ -391,6 +397,7 @@ def vectorise(
                 alive[k] = False
                 val[j] -= 1
                 removed = True
+                pruned.setdefault(int(j), []).append(pts[-1] if e0 >= 0 else pts[0])
         if not removed:
             break
 
@@ -415,8 +422,23 @@ def vectorise(
         iu, ju = np.triu_indices(len(members), 1)
         score = straight[iu, ju]
         used = np.zeros(len(members), bool)
+        # Two branches left (after pruning) meet at a corner, not a junction: always joined.
+        # A spur pruned there that points out of the corner is its tip (thinning pulls a sharp
+        # corner's skeleton inwards and leaves the tip as a spur): the stroke goes through it.
+        limit = cos_max if len(members) > 2 else -np.inf
+        if len(members) == 2 and j in pruned:
+            inward = dirs.sum(axis=0)
+            if np.linalg.norm(inward) > 1e-6:
+                inward /= np.linalg.norm(inward)
+                tips = np.array(pruned[j])
+                out = tips - jxy[j]
+                norm = np.maximum(np.linalg.norm(out, axis=1), 1e-9)
+                along = -(out @ inward) / norm
+                best = int(np.argmax(along))
+                if along[best] > 0.5:
+                    joint[j] = tips[best]
         for p in np.argsort(-score, kind="stable"):
-            if score[p] < cos_max:
+            if score[p] < limit:
                 break
             u, v = iu[p], ju[p]
             if used[u] or used[v]:
@@ -463,21 +485,26 @@ def vectorise(
                 pts, rad = pts[::-1], rad[::-1]
             j_in = ends[k, 0 if fwd else 1]
             if j_in >= 0:
-                pts_parts.append(jxy[j_in][None])
+                pts_parts.append(joint[j_in][None])
                 rad_parts.append(jr[j_in : j_in + 1])
             pts_parts.append(pts)
             rad_parts.append(rad)
         k_last, fwd_last = seq[-1]
         j_out = ends[k_last, 1 if fwd_last else 0]
         if j_out >= 0 and not through_loop:
-            pts_parts.append(jxy[j_out][None])
+            pts_parts.append(joint[j_out][None])
             rad_parts.append(jr[j_out : j_out + 1])
         pts = np.vstack(pts_parts)
         rad = np.concatenate(rad_parts)
         is_closed = through_loop or (len(seq) == 1 and closed[seq[0][0]])
         if is_closed and len(pts) > 1 and np.allclose(pts[0], pts[-1]):
             pts, rad = pts[:-1], rad[:-1]
-        pts = _odd_reflect_smooth(pts, smooth, is_closed)
+        smoothed = _odd_reflect_smooth(pts, smooth, is_closed)
+        # Move no point by more than MAX_SHIFT: enough to flatten pixel staircases (≤ ½ px),
+        # not enough to round off a sharp corner.
+        shift = smoothed - pts
+        norm = np.linalg.norm(shift, axis=1, keepdims=True)
+        pts = pts + shift * np.minimum(1.0, MAX_SHIFT / np.maximum(norm, 1e-12))
         rad = _odd_reflect_smooth(rad, smooth, is_closed)
         if is_closed:
             pts, rad = np.vstack([pts, pts[:1]]), np.concatenate([rad, rad[:1]])
