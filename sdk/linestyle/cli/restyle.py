@@ -18,9 +18,7 @@ import click
     metavar="STYLE",
     help="Style the input is drawn in.",
 )
-@click.option(
-    "-k", default=6, show_default=True, type=click.IntRange(1, 64), help="Nearest lines."
-)
+@click.option("-k", default=6, show_default=True, type=click.IntRange(1, 64), help="Nearest lines.")
 @click.option(
     "--set",
     "style_set",
