@@ -7,7 +7,10 @@ the GL context, the rest-pose curvature and the per-sequence levels):
 - ``one drawing``: one level of each of the five families (contours, suggestive, ridges, valleys,
   apparent) — extract + draw;
 - the in-run peer: the 13 layers made the naive way, one extraction per level (13 × extract + draw),
-  which is what re-running an NPR tool per threshold costs.
+  which is what re-running an NPR tool per threshold costs (``ratio`` = peer / ours, wall).
+
+Wall and CPU time (of this process, all threads — the GL rasteriser's included) are both printed: on
+a shared, loaded machine the wall time holds everybody else's work too.
 
 Reference numbers quoted from DESIGN §6 (Blender 5.3 Freestyle, same five edge types, Cycles CPU, this
 machine class): teapot 0.66–0.72 s/frame, bunny 1.2–1.4 s, Cesium Man 0.15–0.2 s; the paper: 15 s per
@@ -35,13 +38,18 @@ FIVE = ("contours", "suggestive", "ridges", "valleys", "apparent")
 
 
 def _median_time(fn, times) -> tuple[float, float]:
-    """(median, minimum) seconds of ``fn(t)`` over ``times``."""
-    samples = []
+    """(median wall, median CPU) seconds of ``fn(t)`` over ``times``.
+
+    The CPU time of this process (all its threads, GL included) is what the frame costs on an
+    otherwise idle machine; the wall time also holds whatever else the machine is running.
+    """
+    wall, cpu = [], []
     for t in times:
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         fn(t)
-        samples.append(time.perf_counter() - start)
-    return statistics.median(samples), min(samples)
+        wall.append(time.perf_counter() - start)
+        cpu.append(time.process_time() - start_cpu)
+    return statistics.median(wall), statistics.median(cpu)
 
 
 def bench_model(name: str, sizes: list[int], n_frames: int, naive: bool) -> list[dict]:
@@ -109,12 +117,12 @@ def main() -> None:
         rows += bench_model(name, args.sizes, args.frames, not args.no_naive)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(
-        f"NPR seconds per frame, medians over {args.frames} frames (load average {load:.1f}, "
-        f"{os.cpu_count()} cores)"
+        f"NPR seconds per frame, medians over {args.frames} frames: wall (CPU time of this "
+        f"process); load average {load:.1f} on {os.cpu_count()} cores"
     )
     header = (
-        f"{'model':<10} {'size':>5} {'faces':>6} {'cold':>6} {'13 layers (min)':>16} "
-        f"{'target':>6} {'1 drawing (min)':>16} {'per-level':>9} {'ratio':>6} "
+        f"{'model':<10} {'size':>5} {'faces':>6} {'cold':>6} {'13 layers (cpu)':>16} "
+        f"{'target':>6} {'1 drawing (cpu)':>16} {'per-level':>9} {'ratio':>6} "
         f"{'Freestyle':>10}"
     )
     print(header)
@@ -135,8 +143,8 @@ def main() -> None:
         if r["model"] == "teapot" and r["size"] == 512:
             print(
                 f"\none drawing (five families, one level) at 512² on the teapot: "
-                f"median {r['one'][0]:.3f} s, min {r['one'][1]:.3f} s (target 0.15 s; "
-                f"Freestyle 0.66-0.72 s: {0.69 / r['one'][0]:.1f}x faster)"
+                f"{r['one'][0]:.3f} s wall, {r['one'][1]:.3f} s CPU (target 0.15 s; "
+                f"Freestyle 0.66-0.72 s: {0.69 / r['one'][0]:.1f}x faster in wall time)"
             )
 
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from .context import FrameContext
 from .curves import Curves, from_segments
-from .zero_crossings import corner_values, face_gradients, find_segments, orient_corners
+from .zero_crossings import corner_values, face_gradients, find_segments, max3, orient_corners
 
 __all__ = ["apparent_ridges"]
 
@@ -31,14 +31,14 @@ def apparent_ridges(ctx: FrameContext) -> Curves:
     kappa = ctx.levels.kappa
     lowest = ctx.levels.thresholds("apparent")[0]
     strength_c = corner_values(np.abs(view.q1) / kappa, faces)
-    ndotv_c = corner_values(view.ndotv, faces)
+    ndotv_c = ctx.ndotv_corners
     band = 1.0 / view.max_secant
-    strong = strength_c.max(axis=1) >= lowest
+    strong = max3(strength_c) >= lowest
     # 1. the search, on front-facing surface outside the clamped band around the contour
     signs = orient_corners(view.t1, faces)
     q_sign = np.where(view.q1 < 0, -1.0, 1.0)
     e_c = corner_values(q_sign * view.dt1q1, faces) * signs
-    candidate = strong & (ndotv_c.max(axis=1) >= band)
+    candidate = strong & (max3(ndotv_c) >= band)
     segs = find_segments(e_c, ctx.topology.face_edges, candidate)
     parts = []
     if len(segs):

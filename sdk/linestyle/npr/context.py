@@ -69,6 +69,11 @@ class FrameContext:
         return np.einsum("ij,ij->i", normals, v)
 
     @functools.cached_property
+    def ndotv_corners(self) -> np.ndarray:
+        """``view.ndotv`` per face corner, ``(m, 3)``."""
+        return self.view.ndotv[self.faces]
+
+    @functools.cached_property
     def dihedral(self) -> np.ndarray:
         """Signed dihedral angle per edge, radians (NaN on boundary / non-manifold edges)."""
         rigid = getattr(self.frame, "rigid", None)

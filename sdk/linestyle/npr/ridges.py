@@ -15,7 +15,7 @@ import numpy as np
 
 from .context import FrameContext
 from .curves import Curves, from_segments
-from .zero_crossings import corner_values, face_gradients, find_segments, orient_corners
+from .zero_crossings import corner_values, face_gradients, find_segments, max3, orient_corners
 
 __all__ = ["ridges", "ridges_and_valleys", "valleys"]
 
@@ -29,7 +29,7 @@ def _extrema(ctx: FrameContext, sign: float, family: str, signs=None) -> Curves:
     strength_c = corner_values(strength_v, faces)
     # an end's strength interpolates the corners': faces below the lowest level cannot draw
     lowest = ctx.levels.thresholds(family)[0]
-    candidate = strength_c.max(axis=1) >= lowest
+    candidate = max3(strength_c) >= lowest
     if signs is None:
         signs = orient_corners(curv.d1, faces)
     e_c = corner_values(sign * curv.dcurv[:, 0], faces) * signs

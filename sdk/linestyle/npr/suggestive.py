@@ -14,7 +14,7 @@ import numpy as np
 
 from .context import FrameContext
 from .curves import Curves, from_segments
-from .zero_crossings import corner_values, find_segments
+from .zero_crossings import any3, corner_values, find_segments, max3
 
 __all__ = ["suggestive_contours"]
 
@@ -23,16 +23,16 @@ def suggestive_contours(ctx: FrameContext) -> Curves:
     view = ctx.view
     faces = ctx.faces
     kappa = ctx.levels.kappa
-    ndotv_c = corner_values(view.ndotv, faces)
+    ndotv_c = ctx.ndotv_corners
     # front-facing faces only (a corner may touch the contour)
-    front = (ndotv_c > 0).any(axis=1)
+    front = any3(ndotv_c > 0)
     dwkr_c = corner_values(view.dwkr, faces)
     # faces where the test cannot reach the lowest level are skipped early: with n·v > 0 at the
     # corners, an interpolated ratio never exceeds the largest corner ratio (mediant inequality)
     lowest = ctx.levels.thresholds("suggestive")[0] * kappa * kappa
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(ndotv_c > 0, dwkr_c / ndotv_c, -np.inf)
-    front &= (ratio.max(axis=1) >= lowest) | ((ndotv_c <= 0).any(axis=1) & (dwkr_c > 0).any(axis=1))
+    front &= (max3(ratio) >= lowest) | (any3(ndotv_c <= 0) & any3(dwkr_c > 0))
     segs = find_segments(corner_values(view.kr, faces), ctx.topology.face_edges, front)
     if len(segs) == 0:
         return Curves.empty("suggestive")

@@ -25,9 +25,11 @@ import numpy as np
 
 __all__ = [
     "Segments",
+    "any3",
     "corner_values",
     "face_gradients",
     "find_segments",
+    "max3",
     "orient_corners",
 ]
 
@@ -79,6 +81,16 @@ class Segments:
         return Segments(
             self.face[keep], self.corner[keep], self.other[keep], self.t[keep], self.edge[keep]
         )
+
+
+def max3(a: np.ndarray) -> np.ndarray:
+    """Row maximum of an ``(m, 3)`` array (several times faster than ``a.max(axis=1)``)."""
+    return np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])
+
+
+def any3(b: np.ndarray) -> np.ndarray:
+    """Row ``any`` of an ``(m, 3)`` boolean array."""
+    return b[:, 0] | b[:, 1] | b[:, 2]
 
 
 def corner_values(values: np.ndarray, faces: np.ndarray) -> np.ndarray:
