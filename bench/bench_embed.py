@@ -114,9 +114,9 @@ def main() -> None:
     seq = ls.open_stage(args.shot)
     maps = ls.geometry_maps(seq, args.frame, size=model.size)
     target = edited_npr(seq, args.frame, model.size)
-    from linestyle.embed import prepare_drawing
+    from linestyle.embed import prepare_drawing, training_stroke_width
 
-    prepared = prepare_drawing(target, getattr(model, "stroke_width", None))
+    prepared = prepare_drawing(target, training_stroke_width(model.size))
     z0 = model.encode_style(prepared, maps.data)
     ref_z, ref = model.embed(target, maps, steps=300, tolerance=0.0)
     reference = ref.final_loss

@@ -25,7 +25,7 @@ from .errors import DrawingError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["EmbedReport", "embed", "prepare_drawing", "stroke_width"]
+__all__ = ["EmbedReport", "embed", "prepare_drawing", "stroke_width", "training_stroke_width"]
 
 
 @dataclass
@@ -59,6 +59,13 @@ class EmbedReport:
             "iterations": self.iterations,
             "stopped": self.stopped,
         }
+
+
+def training_stroke_width(size: tuple[int, int]) -> float:
+    """Stroke width of the NPR training drawings at ``size`` (``linestyle.npr.draw``'s default)."""
+    from .npr.draw import default_width
+
+    return default_width(size)
 
 
 def stroke_width(drawing: np.ndarray, threshold: float = 0.5) -> float:
@@ -144,7 +151,7 @@ def embed(
             f"drawing is {target.shape[1]}x{target.shape[0]}, the model frame is {width}x{height}; "
             "read it with linestyle.imaging.read_drawing(path, size=model.size)"
         )
-    target = prepare_drawing(target, getattr(model, "stroke_width", None))
+    target = prepare_drawing(target, training_stroke_width(model.size))
     start = time.perf_counter()
     g = model.encode_geometry(data) if getattr(model, "uses_geometry", True) else None
     z0 = np.asarray(model.encode_style(target, data), dtype=np.float32).reshape(-1)
@@ -209,6 +216,7 @@ def _lbfgs(model, g, z0, target, maps, steps, time_budget, tolerance, start):
         loss0,
         best["loss"],
         curve,
+        stamps,
         evals,
         time.perf_counter() - start,
         int(result.nit),

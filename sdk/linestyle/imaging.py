@@ -21,6 +21,7 @@ from .errors import DrawingError, OutputError
 __all__ = [
     "atomic_write",
     "colormap",
+    "conform",
     "parse_size",
     "read_drawing",
     "to_uint8",
@@ -102,12 +103,35 @@ def write_drawing(path: str | os.PathLike, ink: np.ndarray, transparent: bool = 
     return write_png(path, to_uint8(1.0 - ink))
 
 
+def conform(ink: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """Fit a drawing (H,W, ink = 1) into ``size = (width, height)`` the way the camera's window is
+    conformed (CameraUtil fit): scaled uniformly until it fills one axis, centred, padded with paper —
+    never stretched. A drawing made over the camera's 3:2 view lands where that view lies in a square
+    model frame."""
+    from PIL import Image
+
+    ink = np.asarray(ink, dtype=np.float32)
+    h, w = ink.shape
+    width, height = size
+    if (w, h) == (width, height):
+        return ink
+    scale = min(width / w, height / h)
+    nw, nh = max(1, round(w * scale)), max(1, round(h * scale))
+    img = Image.fromarray(ink, mode="F")
+    resample = Image.BOX if scale < 1 else Image.BILINEAR
+    scaled = np.asarray(img.resize((nw, nh), resample), dtype=np.float32)
+    out = np.zeros((height, width), np.float32)
+    top, left = (height - nh) // 2, (width - nw) // 2
+    out[top : top + nh, left : left + nw] = scaled
+    return np.clip(out, 0.0, 1.0)
+
+
 def read_drawing(path: str | os.PathLike, size: tuple[int, int] | None = None) -> np.ndarray:
     """Read a drawing file as (H,W) float32 with ink = 1.0, paper = 0.0.
 
-    Grayscale and RGB files: dark pixels are ink. RGBA files with any transparency: alpha is ink
-    where the colour is dark (a drawing on a transparent sheet). ``size`` = (width, height) resizes
-    with area averaging (shrinking) or bilinear filtering (enlarging).
+    Grayscale and RGB files: dark pixels are ink. RGBA files with any transparency: ink is opaque
+    dark paint (or the alpha itself for light strokes on a transparent sheet). ``size`` = (width,
+    height) conforms the drawing to that frame with :func:`conform` (fit, never stretch).
     """
     from PIL import Image, UnidentifiedImageError
 
@@ -117,9 +141,6 @@ def read_drawing(path: str | os.PathLike, size: tuple[int, int] | None = None) -
     try:
         with Image.open(path) as img:
             img.load()
-            if size is not None and img.size != tuple(size):
-                resample = Image.BOX if img.size[0] > size[0] else Image.BILINEAR
-                img = img.resize(tuple(size), resample)
             if img.mode in ("RGBA", "LA") or (img.mode == "P" and "transparency" in img.info):
                 rgba = np.asarray(img.convert("RGBA"), dtype=np.float32) / 255.0
                 alpha = rgba[..., 3]
@@ -129,13 +150,17 @@ def read_drawing(path: str | os.PathLike, size: tuple[int, int] | None = None) -
                     # A transparent sheet with white strokes would read as empty: fall back to alpha.
                     if ink.max() < 0.05 and alpha.max() > 0.5:
                         ink = alpha
-                    return np.clip(ink, 0.0, 1.0).astype(np.float32)
+                    ink = np.clip(ink, 0.0, 1.0).astype(np.float32)
+                    return conform(ink, size) if size is not None else ink
             gray = np.asarray(img.convert("L"), dtype=np.float32) / 255.0
     except (UnidentifiedImageError, OSError) as exc:
         raise DrawingError(
             f"{path}: not a readable image ({exc}); save it as PNG or JPEG"
         ) from None
-    return (1.0 - gray).astype(np.float32)
+    if gray.size == 0:
+        raise DrawingError(f"{path}: the image is empty (0 pixels)")
+    ink = (1.0 - gray).astype(np.float32)
+    return conform(ink, size) if size is not None else ink
 
 
 def colormap(

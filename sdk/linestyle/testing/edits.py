@@ -39,3 +39,30 @@ def edit_drawing(
             stroke = np.clip(width - dist + 0.5, 0.0, 1.0) * (ang < span)
             d = np.maximum(d, stroke)
     return d
+
+
+def label_lines(lines, label: str):
+    """The polylines of a training label (``sc{i}-rv{j}-ar{k}``) from a full :class:`LineSet`:
+    contours and boundaries plus each family at its level — what the dataset draws for that label."""
+    from ..dataset import parse_label
+
+    style = parse_label(label)
+    levels = {
+        "contours": 0,
+        "boundaries": 0,
+        "suggestive": style.sc,
+        "ridges": style.rv,
+        "valleys": style.rv,
+        "apparent": style.ar,
+    }
+    return lines.select(levels)
+
+
+def edit_lines(lines, remove: float = 0.2, seed: int = 0):
+    """Remove a random fraction ``remove`` of the polylines (the strokes an artist erased)."""
+    rng = np.random.default_rng(seed)
+    n = len(lines)
+    keep = np.ones(n, bool)
+    if n and remove > 0:
+        keep[rng.choice(n, size=max(1, int(round(remove * n))), replace=False)] = False
+    return lines._take(keep)
