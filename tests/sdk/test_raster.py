@@ -4,6 +4,8 @@ correctly across frames, and motion vectors follow the surface."""
 from __future__ import annotations
 
 import logging
+import os
+import time
 
 import linestyle as ls
 import numpy as np
@@ -263,3 +265,33 @@ def test_two_gl_rasterizers_survive_each_other(sphere_frame):
     b.close()  # closing one context must not take the others down
     assert a.render(sphere_frame).backend == "gl"
     a.close()
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork")
+def test_forked_child_falls_back_to_embree_without_touching_gl(sphere_frame):
+    """Mesa's GL state does not survive fork: a child must not call EGL (it would hang)."""
+    r = _rasterizer((48, 48), "auto")
+    if r.backend != "gl":
+        pytest.skip("no OpenGL here")
+    parent = r.render(sphere_frame).face_id
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # pragma: no cover - the child reports through the pipe
+        try:
+            ids = r.render(sphere_frame).face_id
+            ok = r.backend == "embree" and (ids == parent).mean() > 0.99
+            os.write(write, b"ok" if ok else b"bad")
+        finally:
+            os._exit(0)
+    os.close(write)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        done, _ = os.waitpid(pid, os.WNOHANG)
+        if done:
+            break
+        time.sleep(0.05)
+    else:
+        os.kill(pid, 9)
+        pytest.fail("forked child hung")
+    assert os.read(read, 8) == b"ok"
+    assert r.backend == "gl" and (r.render(sphere_frame).face_id == parent).all()

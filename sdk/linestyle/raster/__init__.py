@@ -224,12 +224,16 @@ class Rasterizer:
 
     def face_ids(self, frame) -> np.ndarray:
         """(H, W) int64 face id per pixel centre, −1 on background."""
+        from .gl import GLUnavailable
+
         try:
             return self._backend.face_ids(frame)
-        except LineStyleError:
-            raise
         except Exception as exc:
             if self.requested != "auto" or self._backend.name != "gl":
+                if isinstance(exc, GLUnavailable):
+                    raise RasterError(f"OpenGL renderer unavailable: {exc}") from None
+                raise
+            if isinstance(exc, LineStyleError) and not isinstance(exc, GLUnavailable):
                 raise
             # A driver failing mid-shot: keep going on embree rather than stopping the render.
             _log_fallback(f"GL render failed: {type(exc).__name__}: {exc}")

@@ -56,7 +56,22 @@ class GLUnavailable(LineStyleError):
     """No usable OpenGL context (no EGL/OSMesa, no driver, or a failed shader)."""
 
 
+# The process that first made a GL context. Mesa's driver state does not survive fork (a forked
+# child that touches EGL hangs), so a forked child refuses GL and "auto" falls back to embree.
+_GL_PROCESS: int | None = None
+
+
+def _check_process() -> None:
+    if _GL_PROCESS is not None and _GL_PROCESS != os.getpid():
+        raise GLUnavailable(
+            "OpenGL was initialised in a parent process before fork; start workers with the "
+            "'spawn' method, or use renderer embree"
+        )
+
+
 def _make_platform(width: int, height: int):
+    global _GL_PROCESS
+    _check_process()
     platform_name = os.environ.get("PYOPENGL_PLATFORM", "")
     try:
         if platform_name == "osmesa":
@@ -75,6 +90,7 @@ def _make_platform(width: int, height: int):
         raise
     except Exception as exc:
         raise GLUnavailable(f"no OpenGL context ({type(exc).__name__}: {exc})") from None
+    _GL_PROCESS = os.getpid()
     return platform
 
 
@@ -327,6 +343,7 @@ class GLBackend:
         if len(frame.faces) == 0:
             return np.full((height, width), -1, np.int64)
         with self._lock:
+            _check_process()  # a forked child inherits handles, not a usable context
             try:
                 self._platform.make_current()
             except Exception:
@@ -369,6 +386,8 @@ class GLBackend:
         if platform is None:
             return
         self._platform = None
+        if _GL_PROCESS != os.getpid():
+            return  # a forked child: the context belongs to the parent; touching EGL would hang
         try:
             platform.delete_context()
         except Exception:  # pragma: no cover - driver specific
