@@ -6,16 +6,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+import linestyle as ls
 import numpy as np
 import pytest
-from PIL import Image
-
-import linestyle as ls
 from linestyle.dataset import compose
 from linestyle.embed import prepare_drawing, stroke_width
 from linestyle.errors import DrawingError
 from linestyle.imaging import conform, read_drawing
 from linestyle.testing.edits import edit_drawing, edit_lines, label_lines
+from PIL import Image
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = ROOT / "tests" / "data" / "tiny_model"
