@@ -225,3 +225,15 @@ def test_drawing_ignores_non_finite_points():
     st = stamp(start, end, (16, 16), 1.0)
     assert set(st.segment.tolist()) == {0}
     assert st.render().sum() > 8.0
+
+
+def test_orthographic_sphere_contour_radius():
+    s = shapes.icosphere(1.0, 4)
+    cam = look_at((0.0, 0.0, 5.0), orthographic=True)
+    seq = FrameSequence([mesh_frame(s.vertices, s.faces, cam)])
+    lines = npr.extract(seq, 0, SIZE, lines=("contours", "apparent"))
+    contour = lines.of("contours")
+    radius = 1.0 / (0.1 * 36.0) * 256  # USD orthographic apertures are in tenths of a unit
+    r = np.linalg.norm(contour.points - 128.0, axis=1)
+    assert len(contour) == 1 and contour.closed[0]
+    assert np.abs(r - radius).max() < 1.0
