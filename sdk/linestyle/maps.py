@@ -319,7 +319,6 @@ def _raw_channels(frame, vbuf, cache: dict | None, curv=None, vq=None) -> dict:
         "k1_pos": np.maximum(k1, 0.0),
         "k1_neg": np.maximum(-k1, 0.0),
         "q1": values[:, 5],
-        "_abs_k1": np.abs(k1),
     }
 
 
@@ -379,7 +378,7 @@ def normalisation_from_samples(
     if not samples:
         raise MapsError("the mesh covers no pixel in the sampled frames; check the camera")
     depth = np.concatenate([s["depth"] for s in samples])
-    abs_k1 = np.concatenate([s["_abs_k1"] for s in samples])
+    abs_k1 = np.concatenate([s["k1_pos"] + s["k1_neg"] for s in samples])  # |k1|
     # The typical curvature of the shape sets the floors; a flat shape falls back to its extent.
     typical = float(np.percentile(abs_k1, percentile)) if abs_k1.size else 0.0
     if not typical > 0:
