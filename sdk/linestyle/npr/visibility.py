@@ -1,16 +1,22 @@
 """Hidden-line removal of object-space curves against a face-id / depth visibility buffer.
 
 Curves are projected, resampled to at most one sample per pixel (depth interpolated perspective-
-correctly, i.e. 1/z linear in the image), and every sample on face f is tested:
+correctly, i.e. 1/z linear in the image), and a sample on face f is visible when either test passes:
 
-1. **id test** — visible if the id buffer at its pixel or one of the 8 neighbours holds f or a face
-   of f's 1-ring (a face sharing a vertex with f). Lines lie *on* the surface, often on faces too
-   thin or too grazing to own a pixel (contours by definition sit where faces turn edge-on), so
-   exact id equality would lose them; the 1-ring and 3×3 window absorb that.
-2. otherwise **depth test** — visible if its depth is at most the buffer depth of one of those pixels
-   plus a *slope-scaled* bias: ``z · pixel · (c0 + c1 · tan θ)`` with θ the angle between the seen
-   face's normal and the view direction (clamped). A constant bias fails at contours, where the
-   depth of the surface changes by many pixels' worth per pixel.
+1. **id test** — the id buffer at its pixel or one of the 8 neighbours holds f or a face of f's
+   1-ring (a face sharing a vertex with f). Lines lie *on* the surface, often on faces too thin or
+   too grazing to own a pixel (contours by definition sit where faces turn edge-on), so exact id
+   equality would lose them; the 1-ring and 3×3 window absorb that.
+2. **depth test** — its depth is at most the depth of the plane of the face seen at one of those
+   pixels plus a *slope-scaled* bias ``z · pixel · (c0 + c1 · tan θ)``, θ the angle between that
+   face's normal and the view ray (clamped). A constant bias fails at contours, where the depth of
+   the surface changes by many pixels' worth per pixel.
+
+Only face ids are needed from the rasteriser: the depth and slope of a pixel come from the plane of
+its face. The cheap depth test runs first; the id test then only looks at the rejected samples that
+are not far behind the seen surface everywhere in the window (farther than twice the longest edges
+of f and of the seen faces: no 1-ring face can be seen there), which skips the work for lines on the
+far side of a model.
 
 A segment is kept when both its samples are visible; polylines are split where visibility changes
 (:func:`linestyle.npr.lineset.split_runs`), and visible pieces shorter than the minimum length dropped.
@@ -122,7 +128,15 @@ class FacePlanes:
         inv = 1.0 / np.maximum(np.sqrt(nx * nx + ny * ny + nz * nz), 1e-300)
         self.nx, self.ny, self.nz = nx * inv, ny * inv, nz * inv
         self.d = self.nx * cx[f0] + self.ny * cy[f0] + self.nz * cz[f0]
-        self.camera_vertices = cam
+        # longest edge of every face (a 1-ring face's seen point lies within the two faces' sizes)
+        cx_, cy_ = bx - ax, by - ay
+        cz_ = bz - az
+        self.size = np.sqrt(
+            np.maximum(
+                np.maximum(ax * ax + ay * ay + az * az, bx * bx + by * by + bz * bz),
+                cx_ * cx_ + cy_ * cy_ + cz_ * cz_,
+            )
+        )
         self.orthographic = bool(camera.orthographic)
         left, right, bottom, top = camera.window(size)
         width, height = size
@@ -201,9 +215,9 @@ def visible_samples(
     if len(rest):
         # far behind the seen surface everywhere in the window: no neighbour of f can be seen there
         # (the seen point of a 1-ring face lies within a few edge lengths of the sample)
-        tri = planes.camera_vertices[faces[f[rest]]]  # (r, 3, 3)
-        edge = tri - tri[:, [1, 2, 0]]
-        reach = 4.0 * np.sqrt(np.einsum("ijk,ijk->ij", edge, edge).max(axis=1))
+        seen_ids = face_id.reshape(-1)[flat[rest]]
+        seen_size = np.where(seen_ids >= 0, planes.size[np.maximum(seen_ids, 0)], 0.0).max(axis=1)
+        reach = 2.0 * (planes.size[f[rest]] + seen_size)
         nearest = limit[flat[rest]].max(axis=1)
         rest = rest[depth[idx[rest]] - nearest <= reach]
     if len(rest):
