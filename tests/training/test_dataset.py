@@ -388,3 +388,26 @@ def test_preview_contact_sheet(full, tmp_path):
     sheet = read_drawing(make.preview(full, tmp_path / "sheet.png"))
     assert sheet.shape == (64 + 4, 8 * (64 + 4))
     assert sheet[:, 68:].max() > 0.9  # strokes are black on white
+
+
+def test_frame_range_and_step_select_the_frames(stage, tmp_path):
+    plan = make.plan_dataset([stage, stage], size=SIZE, frames="1:5", step=2, source="synthetic")
+    assert plan.frames == [("turntable", 1.0), ("turntable", 3.0), ("turntable", 5.0)] + [
+        ("turntable-2", 1.0),
+        ("turntable-2", 3.0),
+        ("turntable-2", 5.0),
+    ]
+    assert make.shard_frames(plan.frames, (1, 4)) == [("turntable", 3.0), ("turntable-2", 5.0)]
+    code, err = _run(
+        [
+            "dataset",
+            str(stage),
+            "-o",
+            str(tmp_path / "d"),
+            "--frames",
+            "40:50",
+            "--source",
+            "synthetic",
+        ]
+    )
+    assert code == 2 and "holds no frame" in err

@@ -80,6 +80,13 @@ class _Bar:
 @size_option
 @frames_option
 @click.option(
+    "--step",
+    default=1,
+    show_default=True,
+    type=click.IntRange(1),
+    help="Every N-th frame of the range.",
+)
+@click.option(
     "--workers",
     default=1,
     show_default=True,
@@ -116,6 +123,7 @@ def command(
     output,
     size,
     frames,
+    step,
     workers,
     shard,
     camera,
@@ -149,6 +157,7 @@ def command(
         stages,
         size=size,
         frames=frames,
+        step=step,
         camera=camera,
         prim=prim,
         renderer=renderer,

@@ -227,6 +227,7 @@ def plan_dataset(
     source: str = "npr",
     compresslevel: int = 1,
     prim: str | None = None,
+    step: int = 1,
 ) -> Plan:
     """Open every stage (StageError for a missing file or a stage without mesh), select its frames
     and fix the dataset's config.
@@ -236,6 +237,7 @@ def plan_dataset(
     stages : USD shots; each becomes a shot named after its file stem.
     size : (width, height) pixels.
     frames : ``"A:B"`` inclusive time-code range applied to every shot (default: all frames).
+    step : every ``step``-th frame of that range (long shots: neighbouring frames are alike).
     camera, prim, subdivide, renderer : as for :func:`linestyle.open_stage` / ``geometry_maps``.
     keep_layers : also store the 13 NPR layers of every frame.
     source : frame source, ``npr`` (real) or ``synthetic`` (tests) or ``module:attribute``.
@@ -254,13 +256,14 @@ def plan_dataset(
     shots: list[Shot] = []
     for name, path in zip(names, paths):
         seq = ls.open_stage(path, camera=camera, prim=prim, subdivide=subdivide)
-        codes = seq.select(frames)
+        codes = seq.select(frames, step=step)
         shots.append(Shot(name, str(path.resolve()), _sha256(path), tuple(float(t) for t in codes)))
     width, height = (int(v) for v in size)
     config = {
         "size": [width, height],
         "shots": [{"name": s.name, "sha256": s.sha256, "file": Path(s.path).name} for s in shots],
         "frames": frames,
+        "step": int(step),
         "camera": camera,
         "prim": prim,
         "renderer": renderer,
