@@ -1,0 +1,137 @@
+"""``linestyle-train eval``: evaluate a trained model (and a baseline) into a report folder."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+
+@click.command("eval")
+@click.argument("run", type=click.Path(path_type=Path))
+@click.argument("data", nargs=-1, required=True)
+@click.option(
+    "-o",
+    "--output",
+    "out",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="Report folder (report.md, results.json, PNG figures).",
+)
+@click.option(
+    "--baseline",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="A baseline run or .pt (e.g. lite-vanilla) evaluated on the same drawings.",
+)
+@click.option(
+    "--finetuned",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="RUN fine-tuned on DATA's shot: before/after fine-tuning columns.",
+)
+@click.option("--shot", default=None, help="Shot of DATA to evaluate (default: its first).")
+@click.option(
+    "--frames",
+    default=None,
+    metavar="A:B",
+    help="Held-out time codes (default: frames the run never saw, else the last ones).",
+)
+@click.option(
+    "--max-frames",
+    default=10,
+    show_default=True,
+    type=click.IntRange(3),
+    help="Consecutive held-out frames used.",
+)
+@click.option(
+    "--steps",
+    default=30,
+    show_default=True,
+    type=click.IntRange(1),
+    help="L-BFGS iterations per embedding.",
+)
+@click.option(
+    "--triplets",
+    default=3,
+    show_default=True,
+    type=click.IntRange(1),
+    help="Disentanglement triplets (a, b, c).",
+)
+@click.option(
+    "--stage",
+    default=None,
+    type=click.Path(path_type=Path),
+    help="The shot's USD file (default: the path in DATA's manifest).",
+)
+@click.option(
+    "--renderer", type=click.Choice(["auto", "gl", "embree"]), default="auto", show_default=True
+)
+@click.option(
+    "--vgg-weights",
+    default=None,
+    type=click.Path(path_type=Path),
+    envvar="LINESTYLE_VGG_WEIGHTS",
+    help="ImageNet VGG16 weights for the perceptual metrics (else the logged fallback).",
+)
+@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--threads", default=None, type=int, help="torch CPU threads.")
+@click.option("--quick", is_flag=True, help="Fewer frames, iterations and samples (smoke test).")
+def eval_command(
+    run,
+    data,
+    out,
+    baseline,
+    finetuned,
+    shot,
+    frames,
+    max_frames,
+    steps,
+    triplets,
+    stage,
+    renderer,
+    vgg_weights,
+    seed,
+    threads,
+    quick,
+):
+    """Evaluate RUN (a run folder: best.pt, else the latest; or a .pt) on dataset DATA.
+
+    Writes OUT/report.md with the embedding, disentanglement, interpolation (Table 1), temporal
+    coherence, generalisation and baseline tables, the PNG figures and results.json.
+
+    \b
+    Examples:
+      linestyle-train eval runs/lite data/ -o report/
+      linestyle-train eval runs/lite data/ -o report/ --baseline runs/vanilla --quick
+      linestyle-train eval runs/lite data_shot2/ -o report2/ --finetuned runs/lite_shot2
+    """
+    import torch
+    from linestyle.cli import quiet
+
+    from ..eval.report import EvalOptions, evaluate, load_model
+
+    if threads:
+        torch.set_num_threads(threads)
+    models = {"ours": load_model(run, "ours")}
+    if baseline is not None:
+        models["baseline"] = load_model(baseline, "baseline")
+    if finetuned is not None:
+        models["finetuned"] = load_model(finetuned, "finetuned")
+    options = EvalOptions(
+        shot=shot,
+        frames=frames,
+        max_frames=max_frames,
+        steps=steps,
+        triplets=triplets,
+        seed=seed,
+        stage=str(stage) if stage else None,
+        renderer=renderer,
+        vgg_weights=str(vgg_weights) if vgg_weights else None,
+        quick=quick,
+    )
+    say = (lambda msg: None) if quiet() else (lambda msg: click.echo(msg, err=True))
+    evaluate(models, list(data), out, options, progress=say)
+
+
+command = eval_command

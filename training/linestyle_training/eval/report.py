@@ -1,0 +1,882 @@
+"""The whole evaluation behind ``linestyle-train eval``: every table and figure of ``report.md``.
+
+Sections (supplementary §4-§5 and Table 1 of the first paper, plus what the issue adds):
+
+1. Embedding of held-out drawings (NPR with unseen parameters, NPR w/ edits, freehand-like):
+   L1 and perceptual error of the StyleNet projection alone, optimised without the blur pyramid and
+   optimised with it (torch L-BFGS, supp. eq. 1).
+2. Disentanglement (supp. Fig. 5): codes projected from frames b and c redraw frame a.
+3. Interpolation at a fixed frame (Table 1: L_sparsity, L_interp, L_stroke, and L_interp over the
+   end-point distance) and across frames (strips, a PCA of perceptual features like Fig. 8).
+4. Temporal coherence: motion-compensated flicker at a constant style, model vs per-frame NPR.
+5. Generalisation: a constant style over held-out frames vs over training frames; with
+   ``finetuned`` (a model of another shot fine-tuned here), before vs after.
+6. Baseline: every table has one column per model (ours, ``baseline``, ``finetuned``).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import platform
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from linestyle.dataset import NPR_LABELS
+from linestyle.errors import ConfigError
+
+from . import figures
+from . import metrics as M
+from .embedding import StyleModel, embed
+from .heldout import (
+    KIND_TITLES,
+    KINDS,
+    EvalShot,
+    choose_frames,
+    edit_strokes,
+    freehand_jitter,
+    random_unseen_spec,
+    training_times,
+)
+
+log = logging.getLogger(__name__)
+
+__all__ = ["EvalOptions", "evaluate", "load_model", "ROLE_TITLES"]
+
+ROLE_TITLES = {"ours": "ours", "baseline": "baseline", "finetuned": "finetuned"}
+DONOR_LABEL = "sc0-rv0-ar0"  # level 0 has the most lines: the source of added strokes
+
+
+@dataclass
+class EvalOptions:
+    shot: str | None = None  # default: the dataset's first shot
+    frames: str | None = None  # "A:B" held-out time codes (default: unseen frames, see heldout)
+    max_frames: int = 10  # consecutive held-out frames used
+    steps: int = 30  # L-BFGS iterations per embedding
+    triplets: int = 3  # disentanglement triplets (a, b, c)
+    inbetweens: int = 3  # in-betweens of the static-frame interpolation
+    train_samples: int = 160  # training drawings in the PCA cloud
+    train_frames: int = 6  # training frames of the generalisation comparison
+    seed: int = 0
+    stage: str | None = None  # the shot's USD file (default: from the dataset manifest)
+    renderer: str = "auto"
+    vgg_weights: str | None = None
+    quick: bool = False
+
+    def resolved(self) -> EvalOptions:
+        """``quick``: fewer frames, iterations, triplets and samples (a smoke test in ~1 minute)."""
+        if not self.quick:
+            return self
+        return EvalOptions(
+            **{
+                **asdict(self),
+                "max_frames": min(self.max_frames, 4),
+                "steps": min(self.steps, 8),
+                "triplets": min(self.triplets, 1),
+                "inbetweens": min(self.inbetweens, 3),
+                "train_samples": min(self.train_samples, 40),
+                "train_frames": min(self.train_frames, 3),
+            }
+        )
+
+
+def load_model(path: str | Path, name: str) -> StyleModel:
+    """A run folder (``checkpoints/best.pt``, else the latest) or a ``.pt`` checkpoint."""
+    from linestyle_export.checkpoint import CheckpointError, load_checkpoint
+
+    from ..fit import find_latest_checkpoint
+
+    path = Path(path)
+    if path.is_dir():
+        best = path / "checkpoints" / "best.pt"
+        chosen = best if best.is_file() else find_latest_checkpoint(path)
+        if chosen is None:
+            raise CheckpointError(f"{path}: run folder without checkpoints; train it first")
+        path = chosen
+    config, nets = load_checkpoint(path)
+    model = StyleModel(config, nets, name=name)
+    model.checkpoint = str(path)
+    return model
+
+
+# --------------------------------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------------------------------
+
+
+def _t(x: np.ndarray) -> torch.Tensor:
+    a = torch.from_numpy(np.ascontiguousarray(x, np.float32))
+    return a[None, None] if a.ndim == 2 else a[None]
+
+
+def _np(x: torch.Tensor) -> np.ndarray:
+    return x.detach()[0, 0].float().numpy()
+
+
+class _Geometry:
+    """g per (model, time) cached; maps tensors per time."""
+
+    def __init__(self):
+        self._g: dict = {}
+
+    def __call__(self, model: StyleModel, key, maps: torch.Tensor):
+        k = (model.name, key)
+        if k not in self._g:
+            self._g[k] = model.geometry(maps)
+        return self._g[k]
+
+
+def _fmt(v, digits: int = 4) -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, str):
+        return v
+    if isinstance(v, float) and math.isinf(v):
+        return "∞"
+    if isinstance(v, float) and math.isnan(v):
+        return "n/a"
+    return f"{v:.{digits}f}" if abs(v) < 1000 else f"{v:.4g}"
+
+
+def _table(header: list[str], rows: list[list]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for r in rows:
+        lines.append("| " + " | ".join(_fmt(c) for c in r) + " |")
+    return "\n".join(lines)
+
+
+def _mean(values) -> float:
+    v = [x for x in values if x is not None and np.isfinite(x)]
+    return float(np.mean(v)) if v else float("nan")
+
+
+# --------------------------------------------------------------------------------------------------
+# the evaluation
+# --------------------------------------------------------------------------------------------------
+
+
+def evaluate(
+    models: dict[str, StyleModel],
+    data: str | Path | list,
+    out: str | Path,
+    options: EvalOptions | None = None,
+    progress=None,  # callable(str) for progress messages
+) -> dict:
+    """Run every section for ``models`` (role -> model; "ours" first) on dataset ``data``; write
+    ``report.md``, ``results.json`` and the figures into ``out``. Returns the results dict."""
+    from linestyle.dataset import open as open_dataset
+
+    from ..vgg import load_vgg16, vgg_status
+
+    opts = (options or EvalOptions()).resolved()
+    say = progress or (lambda msg: log.info(msg))
+    started = time.perf_counter()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if "ours" not in models:
+        raise ConfigError("evaluate needs the model under the role 'ours'")
+    roles = list(models)
+    ours = models["ours"]
+    cfg = ours.config  # perceptual units of every metric: ours' VGG taps and resolution
+    folders = data if isinstance(data, (list, tuple)) else [data]
+    dataset = open_dataset(folders)
+    for role, m in models.items():
+        if tuple(dataset.size) != (m.resolution, m.resolution):
+            raise ConfigError(
+                f"{folders[0]}: dataset is {dataset.size[0]}x{dataset.size[1]} but the {role} "
+                f"model draws {m.resolution}x{m.resolution}; make the dataset at --size "
+                f"{m.resolution}"
+            )
+    vgg = load_vgg16(opts.vgg_weights).eval()
+    vstat = vgg_status(vgg)
+    shot_name = opts.shot or dataset.shots[0]
+    shot = EvalShot(dataset, shot_name, stage=opts.stage, renderer=opts.renderer)
+    trained = training_times(getattr(ours.nets, "provenance", {}), dataset, shot_name)
+    explicit = shot.seq.select(opts.frames) if opts.frames else None
+    times, unseen = choose_frames(shot.time_codes, trained, opts.max_frames, explicit)
+    if len(times) < 3:
+        raise ConfigError(
+            f"{shot_name}: need at least 3 consecutive held-out frames, got {times}; "
+            "pass --frames A:B with a wider range"
+        )
+    say(
+        f"held-out frames of {shot_name}: {times[0]:g}..{times[-1]:g} ({len(times)}, "
+        f"{'unseen in training' if unseen else 'seen in training: unseen styles only'})"
+    )
+    rng = np.random.default_rng(opts.seed)
+    geo = _Geometry()
+    frames = {}
+    for t in times:
+        frames[t] = shot.frame(t)
+    maps_t = {t: _t(frames[t].maps) for t in times}
+    ta, tb = times[0], times[-1]
+
+    # ---- the test drawings ------------------------------------------------------------------
+    labels = list(rng.choice(NPR_LABELS, size=2, replace=False))
+    specs = [random_unseen_spec(rng)]
+    while len(specs) < 2:
+        s = random_unseen_spec(rng)
+        if s != specs[0]:
+            specs.append(s)
+
+    def make(kind: str, i: int, t: float, seed: int) -> np.ndarray:
+        f = frames[t]
+        r = np.random.default_rng([opts.seed, seed])
+        if kind == "npr":
+            return f.drawing(specs[i])
+        base = f.drawing(labels[i])
+        if kind == "edited":
+            return edit_strokes(
+                base, f.drawing(DONOR_LABEL), r, mask=f.mask, protect=f.layers["contours"]
+            )
+        return freehand_jitter(base, r)
+
+    tests = {k: [make(k, i, ta, 10 * j + i) for i in range(2)] for j, k in enumerate(KINDS)}
+    targets_b = {k: make(k, 1, tb, 100 + j) for j, k in enumerate(KINDS)}
+    results: dict = {
+        "shot": shot_name,
+        "frames": times,
+        "unseen": unseen,
+        "trained_frames": len(trained),
+        "labels": labels,
+        "specs": specs,
+        "vgg": vstat,
+        "pyramid_kernels": list(cfg.pyramid_kernels),
+        "options": asdict(opts),
+        "models": {
+            r: {
+                "checkpoint": getattr(m, "checkpoint", None),
+                "config": m.config.name,
+                "step": m.step,
+                "space": m.space,
+                "geometry": m.uses_geometry,
+            }
+            for r, m in models.items()
+        },
+    }
+    figs: dict[str, str] = {}
+
+    # ---- 1. embedding ---------------------------------------------------------------------------
+    say("1/5 embedding")
+    emb: dict = {r: {} for r in roles}
+    codes: dict = {r: {} for r in roles}
+    curves: dict = {}
+    for role, m in models.items():
+        g = geo(m, ta, maps_t[ta])
+        rows, caps = [], []
+        for kind in KINDS:
+            for i, target in enumerate(tests[kind]):
+                tgt = _t(target)
+                z0 = m.project(tgt, maps_t[ta])
+                p0 = m.draw(g, z0, maps_t[ta])
+                plain = embed(m, tgt, maps_t[ta], g, pyramid=False, steps=opts.steps, start=z0)
+                pyr = embed(m, tgt, maps_t[ta], g, pyramid=True, steps=opts.steps, start=z0)
+                p1 = m.draw(g, plain.code, maps_t[ta])
+                p2 = m.draw(g, pyr.code, maps_t[ta])
+                entry = {
+                    "projection": M.reconstruction_errors(p0, tgt, cfg, vgg),
+                    "no_pyramid": M.reconstruction_errors(p1, tgt, cfg, vgg),
+                    "pyramid": M.reconstruction_errors(p2, tgt, cfg, vgg),
+                    "seconds": {"no_pyramid": plain.seconds, "pyramid": pyr.seconds},
+                    "evaluations": {"no_pyramid": plain.evaluations, "pyramid": pyr.evaluations},
+                }
+                emb[role].setdefault(kind, []).append(entry)
+                codes[role][(kind, i)] = pyr.code
+                if role == "ours":
+                    curves[f"{kind}{i + 1} pyramid"] = pyr.losses
+                    curves[f"{kind}{i + 1} plain"] = plain.losses
+                rows.append([target, _np(p0), _np(p1), _np(p2)])
+                caps.append(
+                    [""]
+                    + [
+                        f"L1+P {entry[k]['l1+percep']:.3f}"
+                        for k in ("projection", "no_pyramid", "pyramid")
+                    ]
+                )
+        row_labels = [f"{KIND_TITLES[k].split(' (')[0]} {i + 1}" for k in KINDS for i in range(2)]
+        figs[f"embedding_{role}"] = str(
+            figures.drawing_grid(
+                out / f"embedding_{role}.png",
+                rows,
+                row_labels,
+                ["target", "StyleNet projection", "optimised, no pyramid", "optimised, pyramid"],
+                caps,
+                tile=min(192, m.resolution * 3),
+                title=f"Embedding ({role}, frame {ta:g})",
+            ).name
+        )
+    results["embedding"] = emb
+    figs["embedding_curves"] = str(
+        figures.line_plot(
+            out / "embedding_curves.png",
+            {
+                k: (list(range(len(v))), [x / v[0] if v[0] > 0 else x for x in v])
+                for k, v in curves.items()
+            },
+            title="L-BFGS: loss / projection loss (ours)",
+            xlabel="loss evaluation",
+            ylabel="relative loss",
+        ).name
+    )
+
+    # ---- 2. disentanglement ---------------------------------------------------------------------
+    say("2/5 disentanglement")
+    dis: dict = {r: [] for r in roles}
+    drng = np.random.default_rng([opts.seed, 2])
+    triplets = []
+    for _ in range(opts.triplets):
+        a, b, c = (float(x) for x in drng.choice(times, size=3, replace=False))
+        x, y = (str(v) for v in drng.choice(NPR_LABELS, size=2, replace=False))
+        triplets.append((a, b, c, x, y))
+    for role, m in models.items():
+        rows = []
+        for a, b, c, x, y in triplets:
+            ia = _t(frames[a].drawing(x))
+            ga = geo(m, a, maps_t[a])
+            za = m.project(ia, maps_t[a])
+            zb = m.project(_t(frames[b].drawing(x)), maps_t[b])
+            zc = m.project(_t(frames[c].drawing(x)), maps_t[c])
+            zy = m.project(_t(frames[a].drawing(y)), maps_t[a])
+            pa, pb, pc, py = (m.draw(ga, z, maps_t[a]) for z in (za, zb, zc, zy))
+            dis[role].append(
+                {
+                    "frames": [a, b, c],
+                    "label": x,
+                    "other_label": y,
+                    "same_frame": M.reconstruction_errors(pa, ia, cfg, vgg),
+                    "from_b": M.reconstruction_errors(pb, ia, cfg, vgg),
+                    "from_c": M.reconstruction_errors(pc, ia, cfg, vgg),
+                    "other_style": M.reconstruction_errors(py, ia, cfg, vgg),
+                    "code_distance_bc": float((zb - zc).square().mean()),
+                    "code_distance_ay": float((za - zy).square().mean()),
+                }
+            )
+            rows.append(
+                [
+                    frames[a].drawing(x),
+                    _np(pa),
+                    frames[b].drawing(x),
+                    _np(pb),
+                    frames[c].drawing(x),
+                    _np(pc),
+                ]
+            )
+        figs[f"disentanglement_{role}"] = str(
+            figures.drawing_grid(
+                out / f"disentanglement_{role}.png",
+                rows,
+                [f"a={a:g} b={b:g} c={c:g}" for a, b, c, *_ in triplets],
+                ["I_a", "G(g_a; z_a)", "I_b", "G(g_a; z_b)", "I_c", "G(g_a; z_c)"],
+                tile=min(160, m.resolution * 3),
+                title=f"Disentanglement ({role})",
+            ).name
+        )
+    results["disentanglement"] = dis
+
+    # ---- 3. interpolation -------------------------------------------------------------------------
+    say("3/5 interpolation")
+    ts = np.linspace(0.0, 1.0, opts.inbetweens + 2)
+    interp: dict = {r: {} for r in roles}
+    across: dict = {r: {} for r in roles}
+    rows, row_labels = [], []
+    seq_drawings: dict = {}
+    for kind in KINDS:
+        for role, m in models.items():
+            g = geo(m, ta, maps_t[ta])
+            c1, c2 = codes[role][(kind, 0)], codes[role][(kind, 1)]
+            seq = torch.cat([m.draw(g, (1 - t) * c1 + t * c2, maps_t[ta]) for t in ts])
+            interp[role][kind] = M.interpolation_metrics(seq, cfg, vgg)
+            rows.append([tests[kind][0]] + [s[0].numpy() for s in seq] + [tests[kind][1]])
+            row_labels.append(f"{KIND_TITLES[kind].split(' (')[0]} ({role})")
+    figs["interp_static"] = str(
+        figures.drawing_grid(
+            out / "interp_static.png",
+            rows,
+            row_labels,
+            ["source"] + [f"t={t:.2f}" for t in ts] + ["target"],
+            tile=min(144, ours.resolution * 3),
+            title=f"Interpolation at frame {ta:g}",
+        ).name
+    )
+    rows, row_labels = [], []
+    for kind in KINDS:
+        for role, m in models.items():
+            g_b = geo(m, tb, maps_t[tb])
+            tgt = _t(targets_b[kind])
+            c_src = codes[role][(kind, 0)]
+            c_tgt = embed(m, tgt, maps_t[tb], g_b, pyramid=True, steps=opts.steps).code
+            drawn = []
+            for k, t in enumerate(times):
+                w = k / (len(times) - 1)
+                g = geo(m, t, maps_t[t])
+                drawn.append(_np(m.draw(g, (1 - w) * c_src + w * c_tgt, maps_t[t])))
+            seq_drawings[(role, kind)] = drawn
+            rows.append([tests[kind][0]] + drawn + [targets_b[kind]])
+            row_labels.append(f"{KIND_TITLES[kind].split(' (')[0]} ({role})")
+    figs["interp_frames"] = str(
+        figures.drawing_grid(
+            out / "interp_frames.png",
+            rows,
+            row_labels,
+            ["source"] + [f"{t:g}" for t in times] + ["target"],
+            tile=min(112, ours.resolution * 2),
+            title=f"Interpolation across frames {ta:g}..{tb:g}",
+        ).name
+    )
+    results["interpolation"] = interp
+
+    # motion between consecutive held-out frames (shared by flicker and the across-frame metrics)
+    motions = [shot.motion(times[i], times[i + 1]) for i in range(len(times) - 1)]
+
+    # PCA of perceptual features of training drawings (Fig. 8) with the trajectories
+    say("   perceptual embedding of training drawings")
+    prng = np.random.default_rng([opts.seed, 8])
+    shot_frames = dataset.shot_frames(shot_name) or list(range(len(dataset)))
+    cloud = []
+    picks = [
+        (int(prng.choice(shot_frames)), str(prng.choice(dataset.labels)))
+        for _ in range(opts.train_samples)
+    ]
+    for start in range(0, len(picks), 16):
+        batch = np.stack([dataset.drawing(i, lab) for i, lab in picks[start : start + 16]])
+        cloud.append(M.pooled_features(torch.from_numpy(batch)[:, None], cfg, vgg))
+    cloud = np.concatenate(cloud)
+    mean, basis = M.pca_fit(cloud)
+    traj = {}
+    for (role, kind), drawn in seq_drawings.items():
+        feats = M.pooled_features(torch.from_numpy(np.stack(drawn))[:, None], cfg, vgg)
+        across[role][kind] = {
+            "flicker": M.flicker_sequence(drawn, motions),
+            **M.path_smoothness(feats),
+        }
+        if role == "ours" or len(roles) <= 2:
+            traj[f"{kind} ({role})"] = M.pca_project(feats, mean, basis)
+    figs["pca"] = str(
+        figures.scatter_plot(
+            out / "pca.png",
+            M.pca_project(cloud, mean, basis),
+            traj,
+            title="Perceptual features (PCA): training drawings, interpolations across frames",
+        ).name
+    )
+    results["interpolation_frames"] = across
+
+    # ---- 4. temporal coherence --------------------------------------------------------------------
+    say("4/5 temporal coherence")
+    npr_styles = {f"label {labels[0]}": labels[0], f"unseen {specs[0]}": specs[0]}
+    temporal: dict = {}
+    series: dict = {}
+    strip_rows, strip_labels = [], []
+    xs = times[1:]
+    for title, spec in npr_styles.items():
+        npr_seq = [frames[t].drawing(spec) for t in times]
+        per = M.frame_flickers(npr_seq, motions)
+        temporal[title] = {"npr": {"mean": _mean(per), "per_frame": per}}
+        series[f"NPR {spec}"] = (xs, per)
+        strip_rows.append(npr_seq)
+        strip_labels.append(f"NPR {spec}")
+        for role, m in models.items():
+            ref = _t(npr_seq[0])
+            code = (
+                m.project(ref, maps_t[ta])
+                if spec in NPR_LABELS
+                else embed(m, ref, maps_t[ta], geo(m, ta, maps_t[ta]), steps=opts.steps).code
+            )
+            drawn = [_np(m.draw(geo(m, t, maps_t[t]), code, maps_t[t])) for t in times]
+            per = M.frame_flickers(drawn, motions)
+            temporal[title][role] = {
+                "mean": _mean(per),
+                "per_frame": per,
+                "ink": float(np.mean([d.mean() for d in drawn])),
+            }
+            series[f"{role} {spec}"] = (xs, per)
+            strip_rows.append(drawn)
+            strip_labels.append(f"{role} {spec}")
+    static = frames[ta].drawing(labels[0])
+    temporal["static check"] = {"flicker_same_drawing": M.flicker(static, static)}
+    results["temporal"] = temporal
+    figs["flicker"] = str(
+        figures.line_plot(
+            out / "flicker.png",
+            series,
+            title="Flicker per frame (motion-compensated, per unit ink)",
+            xlabel="frame",
+            ylabel="flicker",
+        ).name
+    )
+    figs["temporal_strip"] = str(
+        figures.drawing_grid(
+            out / "temporal_strip.png",
+            strip_rows,
+            strip_labels,
+            [f"{t:g}" for t in times],
+            tile=min(112, ours.resolution * 2),
+            title="Constant style over the held-out frames",
+        ).name
+    )
+
+    # ---- 5. generalisation --------------------------------------------------------------------
+    say("5/5 generalisation")
+    gen: dict = {}
+    label = labels[0]
+    tr_idx = [i for i in shot_frames if dataset.frames[i][1] not in set(times)]
+    tr_idx = (
+        [
+            tr_idx[int(k)]
+            for k in np.linspace(0, len(tr_idx) - 1, min(opts.train_frames, len(tr_idx)))
+        ]
+        if tr_idx
+        else []
+    )
+    gseries: dict = {}
+    for role, m in models.items():
+        z = m.project(_t(frames[ta].drawing(label)), maps_t[ta])
+        held = []
+        for t in times:
+            p = m.draw(geo(m, t, maps_t[t]), z, maps_t[t])
+            held.append(M.reconstruction_errors(p, _t(frames[t].drawing(label)), cfg, vgg))
+        seen = []
+        seen_t = []
+        if tr_idx:
+            got0 = dataset.read(tr_idx[0], [label])
+            z_tr = m.project(_t(got0[label]), _t(got0["maps"]))
+            for i in tr_idx:
+                got = dataset.read(i, [label])
+                mp = _t(got["maps"])
+                p = m.draw(m.geometry(mp), z_tr, mp)
+                seen.append(M.reconstruction_errors(p, _t(got[label]), cfg, vgg))
+                seen_t.append(dataset.frames[i][1])
+        gen[role] = {
+            "heldout": {k: _mean(e[k] for e in held) for k in ("l1", "percep", "l1+percep")},
+            "training": {k: _mean(e[k] for e in seen) for k in ("l1", "percep", "l1+percep")},
+            "heldout_per_frame": [e["l1+percep"] for e in held],
+            "training_per_frame": [e["l1+percep"] for e in seen],
+            "training_frames": seen_t,
+        }
+        gseries[f"{role} held-out"] = (times, [e["l1+percep"] for e in held])
+        if seen:
+            gseries[f"{role} training"] = (seen_t, [e["l1+percep"] for e in seen])
+    results["generalisation"] = gen
+    figs["generalisation"] = str(
+        figures.line_plot(
+            out / "generalisation.png",
+            gseries,
+            title=f"Constant style {label}: L1 + perceptual error per frame",
+            xlabel="frame",
+            ylabel="L1+percep",
+        ).name
+    )
+    shot.close()
+    results["seconds"] = time.perf_counter() - started
+    results["figures"] = figs
+    (out / "results.json").write_text(json.dumps(_jsonable(results), indent=2))
+    (out / "report.md").write_text(_markdown(results, roles))
+    say(f"report written to {out / 'report.md'} in {results['seconds']:.0f} s")
+    return results
+
+
+def _jsonable(v):
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, (np.floating, np.integer)):
+        v = v.item()
+    if isinstance(v, float) and not math.isfinite(v):
+        return str(v)
+    return v
+
+
+# --------------------------------------------------------------------------------------------------
+# report.md
+# --------------------------------------------------------------------------------------------------
+
+
+def _markdown(r: dict, roles: list[str]) -> str:
+    L: list[str] = []
+    add = L.append
+    models = r["models"]
+    add("# Evaluation report\n")
+    add(
+        f"Shot `{r['shot']}`, held-out frames {r['frames'][0]:g}..{r['frames'][-1]:g} "
+        f"({len(r['frames'])} frames, "
+        + (
+            "**not seen in training**"
+            if r["unseen"]
+            else "**seen in training** — the drawings' styles are held out, not the frames"
+        )
+        + f"; the run trained on {r['trained_frames']} frames of this shot).\n"
+    )
+    add(
+        _table(
+            ["role", "checkpoint", "config", "step", "code space", "geometry"],
+            [
+                [
+                    role,
+                    f"`{m['checkpoint']}`",
+                    m["config"],
+                    str(m["step"]),
+                    m["space"],
+                    "yes" if m["geometry"] else "no (vanilla)",
+                ]
+                for role, m in models.items()
+            ],
+        )
+    )
+    v = r["vgg"]
+    add(
+        "\nPerceptual terms use VGG16 "
+        + (
+            "ImageNet weights"
+            if v.get("pretrained")
+            else "**random-weight fallback** (no ImageNet file; numbers are comparable between models "
+            "of this report, not with the paper)"
+        )
+        + f" `{json.dumps(v, sort_keys=True)[:160]}`. Blur pyramid kernels "
+        f"{r['pyramid_kernels']} (supp. eq. 1 scaled to the resolution). Training labels "
+        f"{', '.join(r['labels'])}; unseen NPR specs {', '.join(r['specs'])}. "
+        f"L-BFGS {r['options']['steps']} iterations. Wall time {r['seconds']:.0f} s.\n"
+    )
+    add(
+        "Units: every term is a mean (per pixel or feature element), like the training losses; "
+        "the paper reports sums, so only rankings compare with its tables. See "
+        "`docs/eval/README.md` for the definitions.\n"
+    )
+
+    add("## 1. Embedding of held-out drawings\n")
+    add(
+        "L1 / perceptual error of G(g; z) against the target at frame "
+        f"{r['frames'][0]:g}: StyleNet projection z0, L-BFGS from z0 on the plain L1 (no pyramid), "
+        "and on the blur pyramid (ours). Means over the two drawings of each kind.\n"
+    )
+    rows = []
+    for role in roles:
+        for kind in KINDS:
+            e = r["embedding"][role][kind]
+            rows.append(
+                [role, KIND_TITLES[kind]]
+                + [
+                    f"{_mean(x[m]['l1'] for x in e):.4f} / {_mean(x[m]['percep'] for x in e):.4f}"
+                    for m in ("projection", "no_pyramid", "pyramid")
+                ]
+                + [f"{_mean(x['seconds']['pyramid'] for x in e):.1f}"]
+            )
+    add(
+        _table(
+            [
+                "model",
+                "drawings",
+                "projection L1 / P",
+                "no pyramid L1 / P",
+                "pyramid L1 / P",
+                "s / embedding",
+            ],
+            rows,
+        )
+    )
+    add("")
+    for role in roles:
+        add(f"![embedding {role}]({r['figures'][f'embedding_{role}']})\n")
+    add(f"![L-BFGS curves]({r['figures']['embedding_curves']})\n")
+
+    add("## 2. Disentanglement (supp. Fig. 5)\n")
+    add(
+        "Target I_a (label x at frame a) redrawn from codes projected at frames b and c (same "
+        "label), at a itself, and from another label y at a (what a *different* style costs).\n"
+    )
+    rows = []
+    for role in roles:
+        d = r["disentanglement"][role]
+        rows.append(
+            [role]
+            + [
+                _mean(x[k]["l1+percep"] for x in d)
+                for k in ("same_frame", "from_b", "from_c", "other_style")
+            ]
+            + [_mean(x["code_distance_bc"] for x in d), _mean(x["code_distance_ay"] for x in d)]
+        )
+    add(
+        _table(
+            [
+                "model",
+                "z_a (same frame)",
+                "z_b",
+                "z_c",
+                "z_y (other style)",
+                "mean (z_b − z_c)²",
+                "mean (z_a − z_y)²",
+            ],
+            rows,
+        )
+    )
+    add("\n(L1 + perceptual error against I_a.)\n")
+    for role in roles:
+        add(f"![disentanglement {role}]({r['figures'][f'disentanglement_{role}']})\n")
+
+    add("## 3. Interpolation\n")
+    add("### At a fixed frame (Table 1)\n")
+    add(
+        "Codes of two drawings of each kind (pyramid embedding) interpolated linearly; statistics "
+        "along the sequence (end points included). `L_interp / d`: L_interp over the perceptual "
+        "distance between the generated end points — >= 1, 1 = perceptually straight; ∞ when the "
+        "end points coincide (a blank or collapsed model).\n"
+    )
+    rows = []
+    for kind in KINDS:
+        for role in roles:
+            x = r["interpolation"][role][kind]
+            rows.append(
+                [
+                    KIND_TITLES[kind],
+                    role,
+                    x["sparsity"],
+                    x["interp"],
+                    x["stroke"],
+                    x["endpoint_distance"],
+                    x["interp_normalised"],
+                ]
+            )
+    add(
+        _table(
+            [
+                "drawings",
+                "model",
+                "L_sparsity",
+                "L_interp",
+                "L_stroke",
+                "d(end points)",
+                "L_interp / d",
+            ],
+            rows,
+        )
+    )
+    add(f"\n![interpolation at a frame]({r['figures']['interp_static']})\n")
+    add("### Across frames\n")
+    add(
+        "The source's code at the first held-out frame, the target's at the last, interpolated "
+        "linearly over the frames in between (each drawn from its own geometry). Flicker is "
+        "motion-compensated (section 4); path steps are in the pooled perceptual feature space "
+        "(max/mean near 1 = evenly paced).\n"
+    )
+    rows = []
+    for kind in KINDS:
+        for role in roles:
+            x = r["interpolation_frames"][role][kind]
+            rows.append(
+                [
+                    KIND_TITLES[kind],
+                    role,
+                    x["flicker"],
+                    x["mean_step"],
+                    x["max_step"],
+                    x["max_over_mean"],
+                ]
+            )
+    add(_table(["drawings", "model", "flicker", "mean step", "max step", "max / mean"], rows))
+    add(f"\n![interpolation across frames]({r['figures']['interp_frames']})\n")
+    add(f"![perceptual PCA]({r['figures']['pca']})\n")
+    add(
+        "Grey: training drawings of the shot; lines: the across-frame interpolations "
+        "(ring = first frame, square = last).\n"
+    )
+
+    add("## 4. Temporal coherence\n")
+    add(
+        "Flicker = Σ|I_t − warp(I_{t−1})| / ink, warping with the mesh's own motion vectors; a "
+        "constant style (a training label projected, an unseen NPR spec embedded) over the "
+        "held-out frames, against per-frame NPR drawings of the same style.\n"
+    )
+    rows = []
+    for title, t in r["temporal"].items():
+        if title == "static check":
+            continue
+        rows.append(
+            [title, t["npr"]["mean"]]
+            + [t[role]["mean"] for role in roles]
+            + [t[role]["ink"] for role in roles]
+        )
+    add(
+        _table(
+            ["style", "NPR per frame"]
+            + [f"{role}" for role in roles]
+            + [f"ink ({role})" for role in roles],
+            rows,
+        )
+    )
+    add(
+        f"\nSanity check: flicker of a drawing against itself = "
+        f"{_fmt(r['temporal']['static check']['flicker_same_drawing'])}.\n"
+    )
+    add(f"![flicker]({r['figures']['flicker']})\n")
+    add(f"![constant style]({r['figures']['temporal_strip']})\n")
+
+    add("## 5. Generalisation\n")
+    add(
+        "A constant style (training label projected at the first held-out frame) over the held-out "
+        "frames, against the same style over training frames of the shot (projected at the first "
+        "of them). Held-out error close to the training error = the model generalises to the "
+        "unseen frames."
+        + (
+            ""
+            if r["unseen"]
+            else " **These held-out frames were in the training set**: train on a "
+            "part of the shot (`linestyle-train dataset --frames A:B`) to "
+            "measure unseen frames."
+        )
+        + "\n"
+    )
+    rows = []
+    for role in roles:
+        g = r["generalisation"][role]
+        rows.append(
+            [
+                role,
+                g["heldout"]["l1"],
+                g["heldout"]["percep"],
+                g["training"]["l1"],
+                g["training"]["percep"],
+            ]
+        )
+    add(_table(["model", "held-out L1", "held-out P", "training L1", "training P"], rows))
+    add(f"\n![generalisation]({r['figures']['generalisation']})\n")
+    if "finetuned" in roles:
+        add(
+            "`finetuned` is the `ours` model fine-tuned on this shot: compare the two rows "
+            "(before / after fine-tuning) in every table.\n"
+        )
+
+    add("## 6. Baseline\n")
+    if "baseline" in roles:
+        rows = []
+        for kind in KINDS:
+            row = [KIND_TITLES[kind]]
+            for role in ("ours", "baseline"):
+                x = r["interpolation"][role][kind]
+                row += [x["sparsity"], x["interp"], x["stroke"], x["interp_normalised"]]
+            rows.append(row)
+        add(
+            _table(
+                ["drawings"]
+                + [
+                    f"{k} ({role})"
+                    for role in ("ours", "baseline")
+                    for k in ("L_sparsity", "L_interp", "L_stroke", "L_interp/d")
+                ],
+                rows,
+            )
+        )
+        add(
+            "\nThe baseline is embedded and interpolated in W (supp. Fig. 6); the columns of every "
+            "table above compare the two models on the same drawings.\n"
+        )
+    else:
+        add(
+            "No baseline given: pass `--baseline RUN` (a `lite-vanilla` run trained on the same "
+            "data) to add its columns.\n"
+        )
+    add(f"\n_Generated by `linestyle-train eval` on {platform.node()} ({platform.machine()})._\n")
+    return "\n".join(L) + "\n"
