@@ -3,7 +3,7 @@
 Points where the radial curvature ``kr`` vanishes and grows towards the viewer: ``kr = 0`` with
 ``Dw kr > 0`` (§3, definition 2). Following §4 the zero crossings of kr are found inside faces and kept
 where the derivative test, normalised by ``n·v`` as in the paper's implementation, exceeds a
-threshold, on front-facing surface only; the threshold (scaled by the feature size squared) and a
+threshold, on front-facing surface seen at least θc = 10° away from the normal; the threshold (scaled by the feature size squared) and a
 minimum run length in feature sizes (:mod:`linestyle.npr.levels`) remove the unstable, speckled
 zero crossings of nearly flat or noisy regions.
 """
@@ -16,7 +16,10 @@ from .context import FrameContext
 from .curves import Curves, from_segments
 from .zero_crossings import any3, corner_values, find_segments, max3
 
-__all__ = ["suggestive_contours"]
+__all__ = ["THETA_C_DEGREES", "suggestive_contours"]
+
+THETA_C_DEGREES = 10.0
+COS_THETA_C = float(np.cos(np.radians(THETA_C_DEGREES)))
 
 
 def suggestive_contours(ctx: FrameContext) -> Curves:
@@ -38,8 +41,11 @@ def suggestive_contours(ctx: FrameContext) -> Curves:
         return Curves.empty("suggestive")
     ndotv_e = segs.interpolate(ndotv_c)
     dwkr_e = segs.interpolate(dwkr_c)
+    # DeCarlo et al.'s angle criterion: the view must be at least θc away from the normal, where
+    # the radial direction (and so kr's zero set) is ill-defined
+    valid = (ndotv_e > 0) & (ndotv_e < COS_THETA_C)
     with np.errstate(divide="ignore", invalid="ignore"):
-        test = np.where(ndotv_e > 0, dwkr_e / ndotv_e, -np.inf) / (kappa * kappa)
+        test = np.where(valid, dwkr_e / ndotv_e, -np.inf) / (kappa * kappa)
     keep = (test > 0).any(axis=1)
     segs = segs.subset(keep)
     test = test[keep]
