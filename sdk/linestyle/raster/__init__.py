@@ -223,7 +223,11 @@ class Rasterizer:
         return self._backend.name
 
     def face_ids(self, frame) -> np.ndarray:
-        """(H, W) int64 face id per pixel centre, −1 on background."""
+        """(H, W) int64 face id per pixel centre, −1 on background, as the backend found them.
+
+        The cheapest answer; GL's ids can be off on sub-pixel slivers along shared edges (0.1 % of
+        covered pixels on the 40k-face teapot at 512²), which :meth:`render` corrects.
+        """
         from .gl import GLUnavailable
 
         try:
