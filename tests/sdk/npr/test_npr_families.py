@@ -158,6 +158,14 @@ def test_outputs_are_deterministic(superellipsoid):
     np.testing.assert_array_equal(a.level, b.level)
     np.testing.assert_array_equal(da, db)
     assert sa == sb
+    # the SVG of a real extraction parses, with one path per polyline in one group per family
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(sa)
+    paths = root.findall(".//{http://www.w3.org/2000/svg}path")
+    assert len(paths) == len(a) > 0
+    groups = [g.get("id") for g in root.iter("{http://www.w3.org/2000/svg}g") if g.get("id")]
+    assert groups == a.families
 
 
 def test_levels_are_the_same_at_any_model_scale(superellipsoid):
