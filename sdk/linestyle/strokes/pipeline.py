@@ -11,7 +11,15 @@ stroke whose shape drifts slightly crosses from one neighbour set to another and
 :class:`Restyler` keeps a tracked stroke's neighbour set and only re-solves the least-squares
 weights for its new shape (so it still follows the content), and changes neighbours only when the
 kept set fits the shape markedly worse (residual > ``refit`` × the fresh set's residual + ¼ px
-RMS): a hysteresis. The number of pieces a long stroke is cut into is kept the same way. With
+RMS, or larger weights): a hysteresis. The number of pieces a long stroke is cut into is kept the
+same way. On top, the *style offset* of a tracked stroke — its translated control points minus
+its input's, i.e. the jags and the width profile — is blended with last frame's
+(``inertia``), so the style holds still while the content follows the input at once.
+
+On 24 frames of a turntable (contours at 256², restyled to brushy, bench/bench_restyle.py) this
+lowers the motion-compensated flicker (:func:`linestyle.metrics.flicker`) from 0.97 to 0.77
+(bunny) and 0.95 to 0.87 (spot) against translating every frame afresh; the input contours
+themselves score 0.69 — the rest comes from strokes that split and merge between frames. With
 ``boil=True`` every frame is translated from scratch.
 
 >>> from linestyle.strokes.pipeline import Restyler                          # doctest: +SKIP
@@ -99,6 +107,8 @@ class Restyler:
     boil : no frame-to-frame identity: every frame is translated from scratch
     refit : a tracked stroke changes neighbours when their residual exceeds ``refit`` × that of
         the fresh nearest set (plus ¼ px RMS)
+    inertia : weight of last frame's style offset of a tracked stroke (0: none; see above)
+    soft : use the translator's soft neighbour weighting instead of sticky neighbours
     radius, min_overlap : matching tolerances (:func:`~linestyle.strokes.coherence.match_strokes`)
     n_points : points per output stroke piece
     vectorise_options : keyword arguments of :func:`~linestyle.strokes.vectorise.vectorise`
@@ -112,13 +122,15 @@ class Restyler:
         mode: str = "knn",
         style_set=None,
         boil: bool = False,
-        refit: float = 1.5,
+        refit: float = 1.2,
         radius: float = 2.0,
         min_overlap: float = 0.3,
         n_control: int = DEFAULT_N_CONTROL,
         n_points: int = 96,
         rcond: float = DEFAULT_RCOND,
         seed: int = 0,
+        inertia: float = 0.5,
+        soft: float | None = None,
         vectorise_options: dict | None = None,
     ):
         if mode not in MODES:
@@ -136,6 +148,8 @@ class Restyler:
         self.n_control = int(n_control)
         self.n_points = int(n_points)
         self.rcond = float(rcond)
+        self.inertia = float(np.clip(inertia, 0.0, 0.95))
+        self.soft = soft
         self.vectorise_options = dict(vectorise_options or {})
         self.translator = (
             get_translator(source, target, style_set, n_control) if target is not None else None
@@ -200,8 +214,8 @@ class Restyler:
         owner = np.array(owner)
         control = fit_bspline(resample(parts, DEFAULT_N_SAMPLES), self.n_control)
         vectors, mean = line_vectors(control)
-        if self.mode == "all":
-            translated = tr.translate_vectors(vectors, self.k, "all")
+        if self.mode == "all" or self.soft is not None:
+            translated = tr.translate_vectors(vectors, self.k, self.mode, self.soft, self.rcond)
         else:
             k = 1 if self.mode == "nearest" else self.k
             idx, _ = tr.neighbours(vectors, k)
@@ -244,6 +258,21 @@ class Restyler:
                 sel = owner == i
                 tracks[i].state["neighbours"] = idx[sel].copy()
                 tracks[i].state["weights"] = x[sel].copy()
+        if self.inertia > 0:
+            # Style offset inertia: a tracked piece's offset from its input (the jags, the width
+            # profile) is blended with last frame's, so the style does not flicker while the
+            # content follows the input at once.
+            offset = translated - vectors
+            first = np.r_[0, np.cumsum(pieces[live])[:-1]]
+            for i, f0 in zip(np.flatnonzero(live), first):
+                p = int(pieces[i])
+                old = tracks[i].state.get("offset")
+                if old is not None and old.shape == offset[f0 : f0 + p].shape:
+                    offset[f0 : f0 + p] = (
+                        self.inertia * old + (1 - self.inertia) * offset[f0 : f0 + p]
+                    )
+                tracks[i].state["offset"] = offset[f0 : f0 + p].copy()
+            translated = vectors + offset
         for i in np.flatnonzero(live):
             tracks[i].state["pieces"] = int(pieces[i])
         ctrl = translated.reshape(control.shape)
