@@ -105,14 +105,15 @@ def turntable(shots):
     inks = [draw(extract(seq, t, size, lines=("contours",))) for t in times]
     motion = SequenceMotion(seq, size)
     mvs = [motion(times[i - 1], times[i]) for i in range(1, len(times))]
+    back = [motion(times[i], times[i - 1]) for i in range(1, len(times))]
     motion.close()
-    return inks, mvs
+    return inks, mvs, back
 
 
 def test_matched_strokes_keep_identity_over_a_turntable(turntable):
     from linestyle.strokes.vectorise import vectorise
 
-    inks, mvs = turntable
+    inks, mvs, _ = turntable
     assert all(np.isfinite(mv).any() and np.nanmax(np.abs(mv)) > 0.5 for mv in mvs)
     strokes = [vectorise(ink) for ink in inks]
 
@@ -138,3 +139,21 @@ def test_matched_strokes_keep_identity_over_a_turntable(turntable):
     # ... and it is the motion vectors that make it: without them much less is matched.
     unwarped, _ = kept_fractions(False)
     assert kept.mean() > 1.5 * unwarped.mean()
+
+
+def test_coherent_restyle_flickers_less_than_boiling(turntable):
+    from linestyle.metrics import flicker
+    from linestyle.strokes import rasterise
+
+    inks, mvs, back = turntable
+    size = (inks[0].shape[1], inks[0].shape[0])
+    scores = {}
+    for boil in (False, True):
+        r = Restyler("brushy", boil=boil)
+        out = [
+            rasterise(r.drawing(ink, mvs[i - 1] if i else None), size) for i, ink in enumerate(inks)
+        ]
+        scores[boil] = np.mean(
+            [flicker(out[i - 1], out[i], back[i - 1]) for i in range(1, len(out))]
+        )
+    assert scores[False] < 0.9 * scores[True], scores
