@@ -216,3 +216,23 @@ def test_cli_fit_and_finetune(tmp_path):
         timeout=300,
     )
     assert bad.returncode == 2 and "unknown field 'nope'" in bad.stderr
+
+
+def test_adapt_end_to_end_on_a_tiny_shot(tmp_path):
+    from linestyle.testing import stages
+
+    shot = stages.write_turntable(tmp_path / "shot.usda", frames=4)
+    base = fit(SyntheticSource(64, seed=1, train_size=4), _config(), tmp_path / "base", _opts(1))
+    exe = [sys.executable, "-m", "linestyle_training.cli", "-q", "adapt", str(shot), "--from",
+           str(base.checkpoint), "-o", str(tmp_path / "adapted"), "--steps", "2", "--threads", "2"]
+    out = subprocess.run(exe, capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-3000:]
+    summary = __import__("json").loads((tmp_path / "adapted" / "adapt.json").read_text())
+    assert summary["steps"] == 2
+    import linestyle as ls
+
+    model = ls.load_model(tmp_path / "adapted" / "bundle")
+    assert model.size == (64, 64) and len(model.presets) == 68
+    missing = subprocess.run(exe[:6] + [str(tmp_path / "nope.pt"), "-o", str(tmp_path / "x")],
+                             capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert missing.returncode == 2 and "checkpoint not found" in missing.stderr
