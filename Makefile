@@ -31,7 +31,7 @@ demo: $(RUNTIME_VENV)/.installed
 	$(RPY) examples/demo.py
 
 test: $(VENV)/.installed
-	$(PY) -m pytest -q -p no:cacheprovider
+	$(PY) -m pytest -q
 
 test-slow: $(VENV)/.installed
 	$(PY) -m pytest -q -m slow
