@@ -65,8 +65,29 @@ class FrameContext:
         if "view" in self.__dict__:
             return self.view.ndotv
         normals = self.curvature.normals
-        v = self.frame.camera.view_vectors(self.vertices)
-        return np.einsum("ij,ij->i", normals, v)
+        return np.einsum("ij,ij->i", normals, self.view_vectors)
+
+    @functools.cached_property
+    def view_vectors(self) -> np.ndarray:
+        """Unit vectors from the vertices towards the eye, ``(n, 3)``."""
+        if "view" in self.__dict__:
+            return self.view.view
+        return self.frame.camera.view_vectors(self.vertices)
+
+    @functools.cached_property
+    def d1_signs(self) -> np.ndarray:
+        """Per-corner orientation of d1 (:func:`orient_corners`); a rigid motion keeps it."""
+        from .zero_crossings import orient_corners
+
+        rigid = getattr(self.frame, "rigid", None)
+        if rigid is None:
+            return orient_corners(self.curvature.d1, self.faces)
+        key = (CACHE_NAME, "d1_signs", rigid.key, self.frame.topology_key)
+        signs = self.cache.get(key)
+        if signs is None:
+            signs = orient_corners(self.curvature.d1, self.faces)
+            self.cache[key] = signs
+        return signs
 
     @functools.cached_property
     def ndotv_corners(self) -> np.ndarray:

@@ -18,7 +18,7 @@ import numpy as np
 
 from .context import FrameContext
 from .curves import Curves, from_edges, from_segments
-from .zero_crossings import corner_values, find_segments
+from .zero_crossings import corner_values, find_segments, rotate
 
 __all__ = ["SHARP_DEGREES", "boundaries", "contours", "corner_normals"]
 
@@ -54,29 +54,33 @@ def _fan_labels(ctx: FrameContext, sharp: np.ndarray) -> np.ndarray:
     return labels.reshape(m, 3)
 
 
-def corner_normals(ctx: FrameContext) -> np.ndarray | None:
-    """Per-corner normals ``(m, 3, 3)`` split at sharp edges, or None when no edge is sharp."""
+def corner_normals(ctx: FrameContext) -> tuple[np.ndarray, np.ndarray] | None:
+    """Fan normals of the corners at vertices touching a sharp edge: ``(use (m, 3) bool,
+    normals (k, 3))`` for the k corners where ``use``; None when no edge is sharp."""
     sharp = _sharp_edges(ctx)
     if not sharp.any():
         return None
     rigid = getattr(ctx.frame, "rigid", None)
     if rigid is None:
-        return _corner_normals(ctx, sharp, ctx.vertices, ctx.curvature.normals)
+        return _corner_normals(ctx, sharp, ctx.vertices)
     # rigid motion: the rest pose's corner normals, rotated
     key = (CACHE_NAME, "corner_normals", rigid.key, ctx.frame.topology_key)
     rest = ctx.cache.get(key)
     if rest is None:
-        rest_normals = ctx.curvature.normals @ rigid.matrix[:3, :3]  # back to the rest pose
-        rest = _corner_normals(ctx, sharp, rigid.rest_vertices, rest_normals)
+        rest = _corner_normals(ctx, sharp, rigid.rest_vertices)
         ctx.cache[key] = rest
-    return rest @ rigid.matrix[:3, :3].T
+    use, normals = rest
+    return use, rotate(normals, rigid.matrix)
 
 
-def _corner_normals(ctx, sharp, vertices, vertex_normals) -> np.ndarray:
+def _corner_normals(ctx, sharp, vertices) -> tuple[np.ndarray, np.ndarray]:
     from .. import mesh
 
-    labels = _fan_labels(ctx, sharp)
     faces = ctx.faces
+    touching = np.zeros(len(vertices), bool)
+    touching[ctx.topology.edges[sharp].ravel()] = True
+    use = touching[faces]
+    labels = _fan_labels(ctx, sharp)
     fn = mesh.face_normals(vertices, faces)
     angles = mesh.corner_angles(vertices, faces)
     n_labels = int(labels.max()) + 1
@@ -89,28 +93,22 @@ def _corner_normals(ctx, sharp, vertices, vertex_normals) -> np.ndarray:
         axis=1,
     )
     summed /= np.maximum(np.linalg.norm(summed, axis=1, keepdims=True), 1e-300)
-    normals = np.broadcast_to(vertex_normals[faces], (len(faces), 3, 3)).copy()
-    # only vertices that touch a sharp edge use their fans' normals
-    touching = np.zeros(len(vertices), bool)
-    touching[ctx.topology.edges[sharp].ravel()] = True
-    use = touching[faces]
-    normals[use] = summed[labels[use]]
-    return normals
+    return use, summed[labels[use]]
 
 
 def contours(ctx: FrameContext) -> Curves:
     """Zero crossings of n·v inside faces, chained through shared edges; plus sharp silhouette
     edges on hard-surface meshes."""
-    normals = corner_normals(ctx)
-    if normals is None:
-        values = corner_values(ctx.ndotv, ctx.faces)
-    else:
-        view = ctx.frame.camera.view_vectors(ctx.vertices)[ctx.faces]  # (m, 3, 3)
-        values = np.einsum("ijk,ijk->ij", normals, view)
+    split = corner_normals(ctx)
+    values = corner_values(ctx.ndotv, ctx.faces)
+    if split is not None:
+        use, normals = split
+        view = ctx.view_vectors[ctx.faces[use]]  # (k, 3)
+        values[use] = np.einsum("ij,ij->i", normals, view)
     segs = find_segments(values, ctx.topology.face_edges)
     ends = segs.points(ctx.vertices, ctx.faces)
     smooth = from_segments("contours", segs, ends)
-    if normals is None:
+    if split is None:
         return smooth
     sharp = np.flatnonzero(_sharp_edges(ctx))
     edges = ctx.topology.edges[sharp]

@@ -178,7 +178,7 @@ def extract(
     seg_levels = curve_levels(ctx, curves)
     if buffer is None:
         buffer = rasterizer(seq, size, renderer).face_ids(frame)
-    result = visible_lines(curves, seg_levels, frame, size, buffer, min_length(size))
+    result = visible_lines(curves, seg_levels, frame, size, buffer, min_length(size), seq.cache)
     if levels:
         selection = {name: 0 for name in result.families}
         selection.update(levels)

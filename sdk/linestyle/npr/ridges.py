@@ -15,7 +15,7 @@ import numpy as np
 
 from .context import FrameContext
 from .curves import Curves, from_segments
-from .zero_crossings import corner_values, face_gradients, find_segments, max3, orient_corners
+from .zero_crossings import corner_values, face_gradients, find_segments, max3
 
 __all__ = ["ridges", "ridges_and_valleys", "valleys"]
 
@@ -31,7 +31,7 @@ def _extrema(ctx: FrameContext, sign: float, family: str, signs=None) -> Curves:
     lowest = ctx.levels.thresholds(family)[0]
     candidate = max3(strength_c) >= lowest
     if signs is None:
-        signs = orient_corners(curv.d1, faces)
+        signs = ctx.d1_signs
     e_c = corner_values(sign * curv.dcurv[:, 0], faces) * signs
     segs = find_segments(e_c, ctx.topology.face_edges, candidate)
     if len(segs) == 0:
@@ -59,5 +59,4 @@ def valleys(ctx: FrameContext, signs=None) -> Curves:
 
 
 def ridges_and_valleys(ctx: FrameContext) -> tuple[Curves, Curves]:
-    signs = orient_corners(ctx.curvature.d1, ctx.faces)
-    return ridges(ctx, signs), valleys(ctx, signs)
+    return ridges(ctx), valleys(ctx)

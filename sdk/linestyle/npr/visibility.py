@@ -28,8 +28,9 @@ import numpy as np
 
 from .curves import Curves, segment_starts
 from .lineset import LineSet, family_code, split_runs
+from .zero_crossings import rotate
 
-__all__ = ["FacePlanes", "project_curves", "visible_lines", "visible_samples"]
+__all__ = ["FacePlanes", "face_planes", "project_curves", "visible_lines", "visible_samples"]
 
 BIAS_CONSTANT = 1.5  # pixels' worth of depth at any angle
 BIAS_SLOPE = 1.5  # times tan θ
@@ -112,31 +113,53 @@ def project_curves(
     return out_xy, out_depth, new_offsets, closed, family, out_face, out_level
 
 
+def face_planes(vertices: np.ndarray, faces: np.ndarray):
+    """Unit normals ``(m, 3)``, plane offsets ``d = n · p0`` ``(m,)`` and longest edges ``(m,)``."""
+    v = np.asarray(vertices, np.float64)
+    cx, cy, cz = (np.ascontiguousarray(v[:, c]) for c in range(3))
+    f0, f1, f2 = (faces[:, k] for k in range(3))
+    ax, ay, az = cx[f1] - cx[f0], cy[f1] - cy[f0], cz[f1] - cz[f0]
+    bx, by, bz = cx[f2] - cx[f0], cy[f2] - cy[f0], cz[f2] - cz[f0]
+    nx, ny, nz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+    inv = 1.0 / np.maximum(np.sqrt(nx * nx + ny * ny + nz * nz), 1e-300)
+    nx, ny, nz = nx * inv, ny * inv, nz * inv
+    d = nx * cx[f0] + ny * cy[f0] + nz * cz[f0]
+    ex, ey, ez = bx - ax, by - ay, bz - az
+    size = np.sqrt(
+        np.maximum(
+            np.maximum(ax * ax + ay * ay + az * az, bx * bx + by * by + bz * bz),
+            ex * ex + ey * ey + ez * ez,
+        )
+    )
+    return np.stack([nx, ny, nz], axis=1), d, size
+
+
 class FacePlanes:
     """Camera-space planes of all faces (unit normal ``n``, offset ``d = n · p0``), structure of
     arrays, to evaluate the depth and slope of the surface seen through any pixel of the id buffer
-    without a full-image depth buffer."""
+    without a full-image depth buffer. Rigid frames reuse the rest pose's planes (``cache``)."""
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray, camera, size: tuple[int, int]):
-        view = camera.world_to_camera
-        cam = np.asarray(vertices, np.float64) @ view[:3, :3].T + view[:3, 3]
-        cx, cy, cz = (np.ascontiguousarray(cam[:, c]) for c in range(3))
-        f0, f1, f2 = (faces[:, k] for k in range(3))
-        ax, ay, az = cx[f1] - cx[f0], cy[f1] - cy[f0], cz[f1] - cz[f0]
-        bx, by, bz = cx[f2] - cx[f0], cy[f2] - cy[f0], cz[f2] - cz[f0]
-        nx, ny, nz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
-        inv = 1.0 / np.maximum(np.sqrt(nx * nx + ny * ny + nz * nz), 1e-300)
-        self.nx, self.ny, self.nz = nx * inv, ny * inv, nz * inv
-        self.d = self.nx * cx[f0] + self.ny * cy[f0] + self.nz * cz[f0]
-        # longest edge of every face (a 1-ring face's seen point lies within the two faces' sizes)
-        cx_, cy_ = bx - ax, by - ay
-        cz_ = bz - az
-        self.size = np.sqrt(
-            np.maximum(
-                np.maximum(ax * ax + ay * ay + az * az, bx * bx + by * by + bz * bz),
-                cx_ * cx_ + cy_ * cy_ + cz_ * cz_,
-            )
-        )
+    def __init__(self, frame, size: tuple[int, int], cache: dict | None = None):
+        camera = frame.camera
+        faces = np.asarray(frame.faces)
+        rigid = getattr(frame, "rigid", None)
+        motion = np.eye(4)
+        if rigid is not None and cache is not None:
+            key = ("linestyle.npr.visibility", "planes", rigid.key, frame.topology_key)
+            base = cache.get(key)
+            if base is None:
+                base = face_planes(rigid.rest_vertices, faces)
+                cache[key] = base
+            motion = rigid.matrix
+        else:
+            base = face_planes(frame.vertices, faces)
+        normals, offsets, self.size = base
+        # camera space: p' = A p + b, so n' = A n and d' = d + n' · b
+        to_camera = camera.world_to_camera @ motion
+        rot, shift = to_camera[:3, :3], to_camera[:3, 3]
+        n = rotate(normals, rot)
+        self.nx, self.ny, self.nz = (np.ascontiguousarray(n[:, c]) for c in range(3))
+        self.d = offsets + self.nx * shift[0] + self.ny * shift[1] + self.nz * shift[2]
         self.orthographic = bool(camera.orthographic)
         left, right, bottom, top = camera.window(size)
         width, height = size
@@ -246,6 +269,7 @@ def visible_lines(
     size: tuple[int, int],
     buffer,
     min_length: float,
+    cache: dict | None = None,
 ) -> LineSet:
     """Project, resample and hide ``curves``; the visible pieces as a :class:`LineSet`.
 
@@ -277,7 +301,7 @@ def visible_lines(
     point_face[offsets[1:] - 1] = face[offsets[1:] - 1 - np.arange(1, n_poly + 1)]
     faces = np.asarray(frame.faces)
     face_id = buffer if isinstance(buffer, np.ndarray) else buffer.face_id
-    planes = FacePlanes(frame.vertices, faces, frame.camera, size)
+    planes = FacePlanes(frame, size, cache)
     vis = visible_samples(xy, depth, point_face, face_id, faces, planes)
     seg_keep = vis[starts] & vis[starts + 1] & (level >= 0)
     return split_runs(lines, seg_keep, min_length)

@@ -31,6 +31,7 @@ __all__ = [
     "find_segments",
     "max3",
     "orient_corners",
+    "rotate",
 ]
 
 
@@ -81,6 +82,14 @@ class Segments:
         return Segments(
             self.face[keep], self.corner[keep], self.other[keep], self.t[keep], self.edge[keep]
         )
+
+
+def rotate(vectors: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """``vectors (..., 3) @ matrix.T`` without BLAS (whose threads stall tiny products on a busy
+    machine)."""
+    v = np.asarray(vectors, np.float64)
+    m = np.asarray(matrix, np.float64)[:3, :3]
+    return v[..., 0:1] * m[:, 0] + v[..., 1:2] * m[:, 1] + v[..., 2:3] * m[:, 2]
 
 
 def max3(a: np.ndarray) -> np.ndarray:
