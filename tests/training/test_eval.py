@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +34,15 @@ TINY_VANILLA = {
     "geometry_skips": "none",
     "d_condition": "false",
 }
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    """Batch-1 passes on a shared 2-core machine: one torch thread is several times faster."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
 
 
 @pytest.fixture(scope="module")
@@ -275,7 +283,7 @@ def tiny_runs(tmp_path_factory):
     """A 64² dataset of spot frames 1..4, a tiny run and a tiny vanilla baseline (2 steps each)."""
     from linestyle_training.cli import main
 
-    os.environ.setdefault("OMP_NUM_THREADS", "2")
+    threads = torch.get_num_threads()  # fit --threads sets torch's global thread count
     root = tmp_path_factory.mktemp("eval")
     runner = CliRunner()
     data = root / "data"
@@ -293,7 +301,7 @@ def tiny_runs(tmp_path_factory):
         "--steps",
         "2",
         "--threads",
-        "2",
+        "1",  # batch-1/2 passes: one thread is much faster on a shared machine
     ]
     r = runner.invoke(
         main, ["-q", "fit", str(data), "--config", "tiny", "-o", str(root / "run")] + cheap
@@ -335,6 +343,7 @@ def tiny_runs(tmp_path_factory):
         + cheap,
     )
     assert r.exit_code == 0, r.output
+    torch.set_num_threads(threads)
     return root
 
 
@@ -359,8 +368,6 @@ def test_eval_end_to_end_writes_every_table_and_figure(tiny_runs):
             "2",
             "--max-frames",
             "3",
-            "--threads",
-            "2",
         ],
     )
     assert r.exit_code == 0, r.output

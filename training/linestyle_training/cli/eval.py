@@ -75,7 +75,18 @@ import click
     help="ImageNet VGG16 weights for the perceptual metrics (else the logged fallback).",
 )
 @click.option("--seed", default=0, show_default=True, type=int)
-@click.option("--threads", default=None, type=int, help="torch CPU threads.")
+@click.option(
+    "--threads",
+    default=1,
+    show_default=True,
+    type=click.IntRange(1),
+    help="torch CPU threads (batch-1 passes: one thread is fastest on a busy machine).",
+)
+@click.option(
+    "--ablate-all",
+    is_flag=True,
+    help="Run the no-pyramid ablation on every drawing (default: one per kind).",
+)
 @click.option("--quick", is_flag=True, help="Fewer frames, iterations and samples (smoke test).")
 def eval_command(
     run,
@@ -93,6 +104,7 @@ def eval_command(
     vgg_weights,
     seed,
     threads,
+    ablate_all,
     quick,
 ):
     """Evaluate RUN (a run folder: best.pt, else the latest; or a .pt) on dataset DATA.
@@ -107,12 +119,54 @@ def eval_command(
       linestyle-train eval runs/lite data_shot2/ -o report2/ --finetuned runs/lite_shot2
     """
     import torch
+
+    previous = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        _run(
+            run,
+            data,
+            out,
+            baseline,
+            finetuned,
+            shot,
+            frames,
+            max_frames,
+            steps,
+            triplets,
+            stage,
+            renderer,
+            vgg_weights,
+            seed,
+            ablate_all,
+            quick,
+        )
+    finally:
+        torch.set_num_threads(previous)
+
+
+def _run(
+    run,
+    data,
+    out,
+    baseline,
+    finetuned,
+    shot,
+    frames,
+    max_frames,
+    steps,
+    triplets,
+    stage,
+    renderer,
+    vgg_weights,
+    seed,
+    ablate_all,
+    quick,
+):
     from linestyle.cli import quiet
 
     from ..eval.report import EvalOptions, evaluate, load_model
 
-    if threads:
-        torch.set_num_threads(threads)
     models = {"ours": load_model(run, "ours")}
     if baseline is not None:
         models["baseline"] = load_model(baseline, "baseline")

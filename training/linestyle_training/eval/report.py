@@ -56,7 +56,7 @@ class EvalOptions:
     shot: str | None = None  # default: the dataset's first shot
     frames: str | None = None  # "A:B" held-out time codes (default: unseen frames, see heldout)
     max_frames: int = 10  # consecutive held-out frames used
-    steps: int = 30  # L-BFGS iterations per embedding
+    steps: int = 20  # L-BFGS iterations per embedding
     triplets: int = 3  # disentanglement triplets (a, b, c)
     inbetweens: int = 3  # in-betweens of the static-frame interpolation
     train_samples: int = 160  # training drawings in the PCA cloud
@@ -66,6 +66,7 @@ class EvalOptions:
     renderer: str = "auto"
     vgg_weights: str | None = None
     quick: bool = False
+    ablate_all: bool = False  # the no-pyramid ablation on every drawing (default: one per kind)
 
     def resolved(self) -> EvalOptions:
         """``quick``: fewer frames, iterations, triplets and samples (a smoke test in ~1 minute)."""
@@ -273,27 +274,39 @@ def evaluate(
                 tgt = _t(target)
                 z0 = m.project(tgt, maps_t[ta])
                 p0 = m.draw(g, z0, maps_t[ta])
-                plain = embed(m, tgt, maps_t[ta], g, pyramid=False, steps=opts.steps, start=z0)
                 pyr = embed(m, tgt, maps_t[ta], g, pyramid=True, steps=opts.steps, start=z0)
-                p1 = m.draw(g, plain.code, maps_t[ta])
                 p2 = m.draw(g, pyr.code, maps_t[ta])
+                # the no-pyramid ablation on the first drawing of each kind (cost)
+                plain = (
+                    embed(m, tgt, maps_t[ta], g, pyramid=False, steps=opts.steps, start=z0)
+                    if i == 0 or opts.ablate_all
+                    else None
+                )
+                p1 = m.draw(g, plain.code, maps_t[ta]) if plain is not None else None
                 entry = {
                     "projection": M.reconstruction_errors(p0, tgt, cfg, vgg),
-                    "no_pyramid": M.reconstruction_errors(p1, tgt, cfg, vgg),
+                    "no_pyramid": M.reconstruction_errors(p1, tgt, cfg, vgg) if plain else None,
                     "pyramid": M.reconstruction_errors(p2, tgt, cfg, vgg),
-                    "seconds": {"no_pyramid": plain.seconds, "pyramid": pyr.seconds},
-                    "evaluations": {"no_pyramid": plain.evaluations, "pyramid": pyr.evaluations},
+                    "seconds": {
+                        "pyramid": pyr.seconds,
+                        "no_pyramid": plain.seconds if plain else None,
+                    },
+                    "evaluations": {
+                        "pyramid": pyr.evaluations,
+                        "no_pyramid": plain.evaluations if plain else None,
+                    },
                 }
                 emb[role].setdefault(kind, []).append(entry)
                 codes[role][(kind, i)] = pyr.code
                 if role == "ours":
                     curves[f"{kind}{i + 1} pyramid"] = pyr.losses
-                    curves[f"{kind}{i + 1} plain"] = plain.losses
-                rows.append([target, _np(p0), _np(p1), _np(p2)])
+                    if plain is not None:
+                        curves[f"{kind}{i + 1} plain"] = plain.losses
+                rows.append([target, _np(p0), None if p1 is None else _np(p1), _np(p2)])
                 caps.append(
                     [""]
                     + [
-                        f"L1+P {entry[k]['l1+percep']:.3f}"
+                        f"L1+P {entry[k]['l1+percep']:.3f}" if entry[k] else "not run"
                         for k in ("projection", "no_pyramid", "pyramid")
                     ]
                 )
@@ -651,33 +664,30 @@ def _markdown(r: dict, roles: list[str]) -> str:
     add(
         "L1 / perceptual error of G(g; z) against the target at frame "
         f"{r['frames'][0]:g}: StyleNet projection z0, L-BFGS from z0 on the plain L1 (no pyramid), "
-        "and on the blur pyramid (ours). Means over the two drawings of each kind.\n"
+        "and on the blur pyramid (ours). Means over the n drawings of each kind; the ablation "
+        "columns are the drawings the no-pyramid optimisation also ran on (the first of each "
+        "kind unless `--ablate-all`).\n"
     )
+
+    def pair(entries, method):
+        l1 = _mean(x[method]["l1"] for x in entries)
+        pc = _mean(x[method]["percep"] for x in entries)
+        return f"{l1:.4f} / {pc:.4f}"
+
     rows = []
     for role in roles:
         for kind in KINDS:
             e = r["embedding"][role][kind]
+            ab = [x for x in e if x["no_pyramid"]]  # like with like: where the ablation ran
             rows.append(
-                [role, KIND_TITLES[kind]]
-                + [
-                    f"{_mean(x[m]['l1'] for x in e):.4f} / {_mean(x[m]['percep'] for x in e):.4f}"
-                    for m in ("projection", "no_pyramid", "pyramid")
-                ]
+                [role, KIND_TITLES[kind], str(len(e)), pair(e, "projection"), pair(e, "pyramid")]
+                + [pair(ab, m) for m in ("projection", "no_pyramid", "pyramid")]
                 + [f"{_mean(x['seconds']['pyramid'] for x in e):.1f}"]
             )
-    add(
-        _table(
-            [
-                "model",
-                "drawings",
-                "projection L1 / P",
-                "no pyramid L1 / P",
-                "pyramid L1 / P",
-                "s / embedding",
-            ],
-            rows,
-        )
-    )
+    header = ["model", "drawings", "n", "projection", "pyramid", "ablation: projection"]
+    header += ["ablation: no pyramid", "ablation: pyramid", "s / embedding"]
+    add(_table(header, rows))
+    add("\n(L1 / perceptual error.)")
     add("")
     for role in roles:
         add(f"![embedding {role}]({r['figures'][f'embedding_{role}']})\n")
