@@ -177,3 +177,20 @@ def test_render_unknown_stroke_style_is_one_line(tmp_path, fake_render):
         "render", fake_render, "-o", tmp_path / "f", "--frames", "0:1", "--stroke-style", "nope"
     )
     one_line_error(res, "unknown style 'nope'")
+
+
+def test_restyle_frames_with_the_shot_motion(tmp_path, shots):
+    import linestyle as ls
+    from linestyle.npr import draw, extract
+
+    seq = ls.open_stage(shots / "spot_turntable.usdc")
+    frames = tmp_path / "frames"
+    for t in seq.time_codes[:3]:
+        write_drawing(frames / f"frame.{int(t):04d}.png", draw(extract(seq, t, SIZE)))
+    out = tmp_path / "out"
+    stage = shots / "spot_turntable.usdc"
+    res = run("restyle", frames, "--to", "brushy", "-o", out, "--stage", stage, "--format", "svg")
+    assert res.exit_code == 0, res.output
+    assert sorted(p.suffix for p in out.iterdir()) == [".svg"] * 3
+    (frames / "frame.0999.png").write_bytes((frames / "frame.0000.png").read_bytes())
+    one_line_error(run("restyle", frames, "--to", "brushy", "-o", out, "--stage", stage), "999")

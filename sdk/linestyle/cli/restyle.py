@@ -58,6 +58,15 @@ import click
     help="Folders: also write a preview GIF.",
 )
 @click.option("--fps", default=24.0, show_default=True, help="Preview frame rate.")
+@click.option(
+    "--stage",
+    "stage_path",
+    default=None,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Folders: the shot the frames were rendered from (frame.NNNN.png = time code NNNN); its "
+    "motion vectors carry stroke identity from frame to frame.",
+)
+@click.option("--camera", default=None, metavar="PRIM", help="With --stage: the camera prim.")
 def command(
     source_path: Path,
     target: str,
@@ -71,6 +80,8 @@ def command(
     threshold: float,
     preview: Path | None,
     fps: float,
+    stage_path: Path | None,
+    camera: str | None,
 ) -> None:
     """Vectorise IN (a PNG, an SVG, or a folder of frame PNGs) and redraw its strokes in STYLE.
 
@@ -84,6 +95,7 @@ def command(
       linestyle restyle drawing.png --to brushy -o brushy.svg
       linestyle restyle lines.svg --to jaggy -k 4 -o jaggy.png
       linestyle restyle out/walk/ --to brushy -o out/walk_brushy/ --preview walk_brushy.gif
+      linestyle restyle out/walk/ --to jaggy -o out/walk_jaggy/ --stage shot.usd
       linestyle restyle sketch.png --to mine --set my_styles.json -o mine.svg
     """
     from ..errors import DrawingError, OutputError
@@ -130,10 +142,24 @@ def command(
 
     drawings = []
     n_strokes = 0
+    seq = motion = None
+    if stage_path is not None:
+        from ..stage import open_stage
+
+        seq = open_stage(stage_path, camera=camera)
+    previous = None
     for f in files:
         ink = read_drawing(f)
         size = (ink.shape[1], ink.shape[0])
-        out = restyler.drawing(ink)
+        mv = None
+        if seq is not None:
+            from ..strokes.pipeline import SequenceMotion, frame_time
+
+            t = seq.check_time(frame_time(f))
+            motion = motion or SequenceMotion(seq, size)
+            mv = motion(previous, t) if previous is not None else None
+            previous = t
+        out = restyler.drawing(ink, mv)
         n_strokes += len(out)
         restyled = rasterise(out, size) if out else ink * 0
         if "png" in kinds:
@@ -142,6 +168,8 @@ def command(
             with atomic_write(output / f"{f.stem}.svg", "w") as handle:
                 handle.write(render_svg(out, size))
         drawings.append(restyled)
+    if motion is not None:
+        motion.close()
     if preview is not None:
         from .render import _write_preview
 

@@ -63,6 +63,7 @@ __all__ = [
     "RenderStrokes",
     "SequenceMotion",
     "frame_images",
+    "frame_time",
     "read_strokes",
     "restyle_frames",
     "strokes_from_lines",
@@ -351,6 +352,21 @@ def frame_images(folder: str | Path) -> list[Path]:
             "that holds the rendered frames"
         )
     return files
+
+
+def frame_time(path: str | Path) -> float:
+    """The time code in a frame file name: ``frame.0012.png`` → 12, ``frame.0012.500.png`` → 12.5
+    (the names ``linestyle render`` writes); DrawingError when the name has none."""
+    import re
+
+    name = Path(path).name
+    match = re.search(r"(\d+)(?:\.(\d+))?\.[A-Za-z]+$", name)
+    if not match:
+        raise DrawingError(
+            f"{path}: no frame number in the file name; name frames like frame.0012.png"
+        )
+    whole, frac = match.groups()
+    return float(f"{whole}.{frac}") if frac else float(whole)
 
 
 def read_strokes(path: str | Path, threshold: float = 0.5) -> tuple[list[Stroke], tuple[int, int]]:
