@@ -22,24 +22,31 @@ import time
 from pathlib import Path
 
 
-def _median_ms(fn, repeats: int, warmup: int = 3) -> float:
+def _median_ms(fn, repeats: int, warmup: int = 3) -> tuple[float, float]:
+    """Median wall and CPU (process, all threads) milliseconds per call.
+
+    On a shared machine the CPU time is the steadier number: it does not count the time the
+    process waits for a core (it still grows somewhat with cache and SMT contention).
+    """
     for _ in range(warmup):
         fn()
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
-    return 1000.0 * statistics.median(times)
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return 1000.0 * statistics.median(wall), 1000.0 * statistics.median(cpu)
 
 
 def _bundle(config_name: str, cache: Path, fresh: bool) -> tuple[Path, Path]:
     from linestyle_export.bundle import export_checkpoint
     from linestyle_export.checkpoint import save_checkpoint
+    from linestyle_export.testing import source_key
     from linestyle_training.configs import get_config
     from linestyle_training.networks import build_networks
 
-    root = cache / config_name
+    root = cache / f"{config_name}-{source_key()}"  # re-exported when networks or export change
     ckpt, bundle = root / "checkpoint.pt", root / "bundle"
     if fresh or not (bundle / "manifest.json").is_file() or not ckpt.is_file():
         config = get_config(config_name)
@@ -72,7 +79,7 @@ def bench_config(
     target = target_t[0, 0].numpy()
     g, z = g_t[0].numpy(), z_t[0].numpy()
     gen_maps_t = maps_t if config.generator_needs_maps else None
-    loss_module = graphs.embed_loss_module(nets, config)
+    loss_module = graphs.embed_loss_module(nets, config, fast=False)
 
     def torch_grad():
         zz = z_t.clone().requires_grad_(True)
@@ -95,12 +102,12 @@ def bench_config(
         ("embed loss+grad", lambda: model.embed_loss_and_grad(g, z, target, maps), torch_grad),
     ]
     for name, ort_fn, torch_fn in cases:
-        ort_ms = _median_ms(ort_fn, repeats)
+        ort_ms, ort_cpu = _median_ms(ort_fn, repeats)
         if name == "embed loss+grad":
-            torch_ms = _median_ms(torch_fn, repeats)
+            torch_ms, torch_cpu = _median_ms(torch_fn, repeats)
         else:
             with torch.no_grad():
-                torch_ms = _median_ms(torch_fn, repeats)
+                torch_ms, torch_cpu = _median_ms(torch_fn, repeats)
         rows.append(
             {
                 "config": config_name,
@@ -108,12 +115,15 @@ def bench_config(
                 "ort_ms": ort_ms,
                 "torch_ms": torch_ms,
                 "ratio": torch_ms / ort_ms,
+                "ort_cpu": ort_cpu,
+                "torch_cpu": torch_cpu,
             }
         )
     macs = count_macs(lambda: nets.generator(g_t, z_t, gen_maps_t))
     gen = next(r for r in rows if r["network"] == "generator")
     gen["gflops"] = 2 * macs / (gen["ort_ms"] * 1e-3) / 1e9
     gen["gflops_torch"] = 2 * macs / (gen["torch_ms"] * 1e-3) / 1e9
+    gen["gflops_cpu"] = 2 * macs / (gen["ort_cpu"] / threads * 1e-3) / 1e9
     gen["gmacs"] = macs / 1e9
     gen["peak_fraction"] = gen["gflops"] / peak
     size = sum(p.stat().st_size for p in bundle.iterdir() if p.is_file())
@@ -139,19 +149,27 @@ def main(argv=None) -> int:
         rows += bench_config(name, args.threads, args.repeats, args.cache, args.fresh, args.peak)
 
     print(f"\n# per-frame latency, batch 1, {args.threads} threads, median of {args.repeats}")
-    print(f"{'config':<7}{'res':>5}  {'network':<17}{'ORT ms':>9}{'torch ms':>10}{'torch/ORT':>11}")
+    print(
+        f"{'config':<7}{'res':>5}  {'network':<17}{'ORT ms':>9}{'torch ms':>10}{'torch/ORT':>11}"
+        f"{'ORT cpu':>10}{'torch cpu':>11}{'ratio':>8}"
+    )
     for r in rows:
         print(
             f"{r['config']:<7}{r['resolution']:>5}  {r['network']:<17}{r['ort_ms']:>9.2f}"
-            f"{r['torch_ms']:>10.2f}{r['ratio']:>10.2f}x"
+            f"{r['torch_ms']:>10.2f}{r['ratio']:>10.2f}x{r['ort_cpu']:>10.2f}"
+            f"{r['torch_cpu']:>11.2f}{r['torch_cpu'] / r['ort_cpu']:>7.2f}x"
         )
+    print(
+        "(cpu: process CPU ms per frame summed over threads; steadier than wall time on a shared "
+        "machine)"
+    )
     print(f"\n# generator throughput (2 x MACs / time) vs fp32 peak {args.peak:.0f} GFLOP/s")
     for r in rows:
         if "gflops" in r:
             print(
                 f"{r['config']:<7} {r['gmacs']:.3f} GMAC/frame  ORT {r['gflops']:.1f} GFLOP/s "
-                f"({100 * r['peak_fraction']:.1f} % of peak)  torch {r['gflops_torch']:.1f} "
-                f"GFLOP/s  bundle {r['bundle_mb']:.1f} MB"
+                f"({100 * r['peak_fraction']:.1f} % of peak; {r['gflops_cpu']:.1f} from CPU "
+                f"time)  torch {r['gflops_torch']:.1f} GFLOP/s  bundle {r['bundle_mb']:.1f} MB"
             )
     lite = [r for r in rows if r["config"] == "lite" and r["network"] == "generator"]
     if lite:
@@ -159,7 +177,8 @@ def main(argv=None) -> int:
         ok = r["ort_ms"] <= 35.0 and r["ratio"] > 1.0
         print(
             f"\ntarget: lite generator <= 35 ms at 256^2 in ORT and faster than torch eager: "
-            f"{r['ort_ms']:.1f} ms, {r['ratio']:.2f}x -> {'met' if ok else 'NOT met'}"
+            f"{r['ort_ms']:.1f} ms wall ({r['ort_cpu'] / args.threads:.1f} ms CPU per thread), "
+            f"{r['ratio']:.2f}x -> {'met' if ok else 'NOT met'}"
         )
     return 0
 

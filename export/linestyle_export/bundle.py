@@ -248,6 +248,9 @@ def export_bundle(
     if noise_mode not in ("const", "off"):
         raise BundleError(f"noise_mode must be 'const' or 'off' for export, got {noise_mode!r}")
 
+    import copy
+
+    networks = copy.deepcopy(networks)  # the caller's (possibly training) networks stay as they are
     networks.eval()
     for p in networks.parameters():
         p.requires_grad_(False)

@@ -177,7 +177,8 @@ def load_checkpoint(path: str | os.PathLike, strict: bool = True):
         try:
             module.load_state_dict(state, strict=strict)
         except RuntimeError as exc:
-            first = str(exc).strip().splitlines()[0][:160]
+            lines = [ln.strip() for ln in str(exc).strip().splitlines() if ln.strip()]
+            first = " ".join(lines[1:2] or lines[:1])[:200]  # the first concrete mismatch
             raise CheckpointError(
                 f"{path}: {name} weights do not match config {config.name!r} ({first}); "
                 "was it saved from another config?"

@@ -48,6 +48,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 aten = torch.ops.aten
+log = logging.getLogger(__name__)
 
 OPSET = 18
 
@@ -288,6 +289,111 @@ class GeneratorGraph(nn.Module):
         return torch.sigmoid(y) if self.output == "logits" else y
 
 
+class ExportGenerator(nn.Module):
+    """``Generator.forward`` re-arranged for ONNX Runtime's blocked (NCHWc) convolutions.
+
+    The same function as the training generator (a parity check holds them equal at export), with
+    two exact rewrites:
+
+    * a convolution over ``cat([x, maps])`` (geometry skips) is split into ``conv(x, W_x) +
+      conv(maps, W_m)``: 16/32/64/128 channels stay on ORT's fast blocked path, where 22/38/70/134
+      fell back to im2col (the four concat convolutions were 37 % of the lite generator's time);
+    * the style modulation of an up-sampling layer is applied before the ×2 bilinear up-sampling
+      (per-channel scaling commutes with it): a quarter of the multiplications.
+    """
+
+    def __init__(self, generator: nn.Module):
+        super().__init__()
+        self.gen = generator
+
+    def forward(self, g: Tensor | None, z: Tensor, maps: Tensor | None = None) -> Tensor:
+        gen = self.gen
+        if gen.mapping is not None:
+            w = gen.mapping(z)
+        else:
+            w = z * (z.square().mean(dim=1, keepdim=True) + 1e-8).rsqrt()
+        pyramid: list[Tensor | None] = [None] * len(gen.blocks)
+        if gen.geometry_skips != "none":
+            level = maps
+            pyramid[-1] = level
+            for i in range(len(gen.blocks) - 2, -1, -1):
+                level = F.avg_pool2d(level, 2)
+                pyramid[i] = level
+        x, img = (None if gen.const_input else g), None
+        for block, m in zip(gen.blocks, pyramid):
+            x, img = self._block(block, x, img, w, m)
+        return torch.sigmoid(img)
+
+    def _block(self, b, x, img, w, maps):
+        if b.const is not None:
+            x = b.const[None].repeat(w.shape[0], 1, 1, 1)
+        x_in = x
+        if b.conv0 is not None:
+            x = self._layer(b.conv0, x, w)
+        if b.geometry_skips == "concat":
+            x = self._layer(b.conv1, x, w, maps)
+        else:
+            if b.spade is not None:
+                x = b.spade(x, maps)
+            x = self._layer(b.conv1, x, w)
+        if b.skip is not None:
+            y = b.skip(F.interpolate(x_in, scale_factor=2.0, mode="bilinear", align_corners=False))
+            x = (y + x) * math.sqrt(0.5)
+        if img is not None:
+            img = F.interpolate(img, scale_factor=2.0, mode="bilinear", align_corners=False)
+        if b.to_image is not None:
+            y = b.to_image(x, w)
+            img = y if img is None else img + y
+        return x, img
+
+    @staticmethod
+    def _layer(layer, x, w, extra=None):
+        styles = layer.affine(w)
+        weight = layer.weight * layer.weight_gain
+        c = x.shape[1]
+        x = x * styles[:, :c, None, None]
+        if layer.up:
+            x = F.interpolate(x, scale_factor=2.0, mode="bilinear", align_corners=False)
+        y = F.conv2d(x, weight[:, :c], padding=layer.padding)
+        if extra is not None:
+            y = y + F.conv2d(
+                extra * styles[:, c:, None, None], weight[:, c:], padding=layer.padding
+            )
+        dcoefs = (styles.square() @ weight.square().sum(dim=(2, 3)).t() + 1e-8).rsqrt()
+        y = y * dcoefs[:, :, None, None]
+        if layer.noise_mode == "const":
+            y = y + layer.noise_const[: y.shape[2], : y.shape[3]] * layer.noise_strength
+        elif layer.noise_mode != "off":
+            raise ExportError(
+                f"export needs generator noise 'const' or 'off', not {layer.noise_mode!r}"
+            )
+        return F.leaky_relu(y + layer.bias[None, :, None, None], 0.2) * math.sqrt(2.0)
+
+
+def _fast_generator_ok(generator: nn.Module, config) -> bool:
+    """Whether :class:`ExportGenerator` reproduces ``generator`` (else the plain one is exported)."""
+    try:
+        gen = torch.Generator().manual_seed(0)
+        r = config.resolution
+        maps = torch.rand(2, config.map_channels, r, r, generator=gen)
+        z = torch.randn(2, config.z_dim, generator=gen)
+        g = (
+            torch.randn(
+                2, config.g_channels, config.g_resolution, config.g_resolution, generator=gen
+            )
+            if config.uses_geometry
+            else None
+        )
+        m = maps if config.generator_needs_maps else None
+        with torch.no_grad():
+            want = generator(g, z, m)
+            got = ExportGenerator(generator)(g, z, m)
+        return bool((got - want).abs().max() <= 1e-5)
+    except Exception as exc:  # any structural difference: use the training forward as is
+        log.warning("fast generator graph unavailable (%s); exporting the training forward", exc)
+        return False
+
+
 def _blur_weights(kernel_sizes: Sequence[int]) -> list[Tensor | None]:
     from linestyle.gaussian import gaussian_kernel1d
 
@@ -434,14 +540,21 @@ class GraphSpec:
     dynamic_batch: bool
 
 
-def generator_graph(generator: nn.Module, config) -> GeneratorGraph:
-    """Wrap the training generator for export (its forward already applies the sigmoid)."""
+def generator_graph(generator: nn.Module, config, fast: bool = True) -> GeneratorGraph:
+    """Wrap the training generator for export (its forward already applies the sigmoid).
+
+    With ``fast`` the :class:`ExportGenerator` arrangement is used when it reproduces the
+    training forward to 1e-5.
+    """
+    if fast and _fast_generator_ok(generator, config):
+        generator = ExportGenerator(generator)
     return GeneratorGraph(generator, config.generator_needs_maps, "drawing")
 
 
-def embed_loss_module(networks, config) -> EmbedLoss:
+def embed_loss_module(networks, config, fast: bool = True) -> EmbedLoss:
     """Supplementary eq. (1) over ``networks.generator`` with the config's pyramid kernels."""
-    return EmbedLoss(generator_graph(networks.generator, config), config.pyramid_kernels).eval()
+    gen = generator_graph(networks.generator, config, fast=fast)
+    return EmbedLoss(gen, config.pyramid_kernels).eval()
 
 
 def example_inputs(networks, config, batch: int, seed: int) -> dict[str, Tensor]:

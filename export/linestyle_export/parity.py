@@ -84,7 +84,7 @@ def check_parity(
         ex1 = example_inputs(networks, config, 1, seed + 100)
         names = embed_inputs(config)
         feeds = {n: ex1[n].numpy() for n in names}
-        loss_module = embed_loss_module(networks, config)
+        loss_module = embed_loss_module(networks, config, fast=False)
         z = ex1["z"].clone().requires_grad_(True)
         want = loss_module(ex1.get("g"), z, ex1["target"], ex1["maps"] if "maps" in names else None)
         (want_grad,) = torch.autograd.grad(want, z)

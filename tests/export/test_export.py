@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import pickle
 import shutil
 import zipfile
 
@@ -169,7 +168,7 @@ def test_gradient_follows_z_and_matches_finite_differences(tiny, tiny_nets):
     assert l1 == pytest.approx(model.embed_loss(g, z1, target, maps), abs=1e-6)
     # torch autograd at z2
     zt = torch.tensor(z2[None], requires_grad=True)
-    loss = graphs.embed_loss_module(nets, config)(ex["g"], zt, ex["target"], ex["maps"])
+    loss = graphs.embed_loss_module(nets, config, fast=False)(ex["g"], zt, ex["target"], ex["maps"])
     (want,) = torch.autograd.grad(loss, zt)
     rel = np.linalg.norm(g2 - want[0].numpy()) / np.linalg.norm(want.numpy())
     assert rel <= GRADIENT_TOL
@@ -178,7 +177,7 @@ def test_gradient_follows_z_and_matches_finite_differences(tiny, tiny_nets):
     d /= np.linalg.norm(d)
     import copy
 
-    fn = graphs.embed_loss_module(copy.deepcopy(nets), config).double()
+    fn = graphs.embed_loss_module(copy.deepcopy(nets), config, fast=False).double()
     args = [t.double() for t in (ex["g"], ex["target"], ex["maps"])]
     eps = 1e-4
     with torch.no_grad():
@@ -409,8 +408,12 @@ def test_checkpoint_round_trip_and_errors(tiny, tmp_path):
     assert torch.load(path, weights_only=True)["optimizer"] == {"lr": 0.1}
     # a failed write keeps the previous checkpoint and leaves no temporary file
     before = path.read_bytes()
-    with pytest.raises(pickle.PicklingError):
-        save_checkpoint(path, config, nets, 8, {}, bad=lambda: None)
+    class Unpicklable:
+        def __reduce__(self):
+            raise RuntimeError("cannot pickle")
+
+    with pytest.raises(RuntimeError, match="cannot pickle"):
+        save_checkpoint(path, config, nets, 8, {}, bad=Unpicklable())
     assert path.read_bytes() == before
     assert sorted(p.name for p in path.parent.iterdir()) == ["a.pt"]
     # errors
