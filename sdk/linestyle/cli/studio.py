@@ -1,0 +1,137 @@
+"""``linestyle studio STAGE``: the interactive keyframe studio, served on this machine."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import click
+
+from . import camera_option, quiet, renderer_option
+
+log = logging.getLogger(__name__)
+
+
+@click.command("studio")
+@click.argument("stage", type=click.Path(path_type=Path))
+@click.option(
+    "--model",
+    "model_path",
+    default=None,
+    type=click.Path(path_type=Path),
+    help="Model bundle (folder or .zip); default the bundled model.",
+)
+@camera_option
+@click.option("--port", default=8765, show_default=True, type=click.IntRange(0, 65535),
+              help="Port to listen on (0: any free port).")  # fmt: skip
+@click.option(
+    "--host",
+    default="127.0.0.1",
+    show_default=True,
+    help="Address to bind. Anything but a loopback address exposes the studio to the network.",
+)
+@click.option(
+    "--allow-host",
+    "allow_hosts",
+    multiple=True,
+    metavar="NAME",
+    help="Another host name the browser may use in the URL (repeatable; DNS-rebinding allow-list).",
+)
+@click.option(
+    "--output",
+    "output",
+    default=None,
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Folder for exports and keyframe drawings (default: ./<shot>-studio).",
+)
+@click.option("--no-browser", is_flag=True, help="Do not open a web browser.")
+@click.option(
+    "--budget",
+    default=10.0,
+    show_default=True,
+    type=click.FloatRange(0.1, 600),
+    help="Seconds of L-BFGS refinement per keyframe.",
+)
+@click.option("--style", default=None, metavar="PRESET",
+              help="Bundle preset for frames before the first keyframe.")  # fmt: skip
+@renderer_option
+@click.option("--threads", default=0, type=int, help="ONNX Runtime threads (0: all cores).")
+def studio_command(
+    stage, model_path, camera, port, host, allow_hosts, output, no_browser, budget, style,
+    renderer, threads,
+):  # fmt: skip
+    """Open STAGE in the studio: draw keyframes over a shading reference and watch the shot update.
+
+    The server binds 127.0.0.1 and prints a URL with a per-launch token; only that URL opens it.
+    Keyframes are saved to the shot's sidecar layer (<shot>.linestyle.usda) with "save"; exports go
+    to --output. The API is documented in docs/studio-api.md.
+
+    \b
+    Examples:
+      linestyle studio examples/shots/spot_turntable.usdc --model tests/data/tiny_model
+      linestyle studio shot.usdc --port 9000 --no-browser --output out/studio
+    """
+    import socket
+
+    try:
+        import uvicorn
+    except ImportError:
+        from ..errors import ConfigError
+
+        raise ConfigError(
+            "the studio needs the [studio] extra: pip install 'linestyle[studio]'"
+        ) from None
+    from ..model import load_model
+    from ..stage import open_stage
+    from ..studio.app import create_app
+    from ..studio.security import LOOPBACK_HOSTS
+
+    seq = open_stage(stage, camera=camera)
+    model = load_model(model_path, threads=threads or None)
+    out = output or Path.cwd() / f"{Path(stage).name.split('.')[0]}-studio"
+    if port == 0:  # pick a free port now: Host / Origin checks must know it
+        with socket.socket() as s:
+            s.bind((host, 0))
+            port = s.getsockname()[1]
+    hosts = list(LOOPBACK_HOSTS) + list(allow_hosts)
+    loopback = host in ("127.0.0.1", "localhost", "::1")
+    if not loopback:
+        click.echo(
+            f"warning: binding {host} exposes the studio to other machines; the token is the "
+            "only guard and the connection is not encrypted",
+            err=True,
+        )
+        if host not in ("0.0.0.0", "::"):
+            hosts.append(host)
+    app = create_app(
+        seq,
+        model,
+        out,
+        port=port,
+        hosts=tuple(hosts),
+        embed_budget=budget,
+        style=style,
+        renderer=renderer,
+    )
+    shown = "127.0.0.1" if host in ("0.0.0.0", "::") else host
+    shown = f"[{shown}]" if ":" in shown else shown
+    url = f"http://{shown}:{port}/?token={app.state.token}"
+    click.echo(f"linestyle studio: {seq.path} ({len(seq)} frames) with {model.path}")
+    click.echo(f"open {url}")
+    click.echo("press Ctrl+C to stop", err=True)
+    if not no_browser:
+        import threading
+        import webbrowser
+
+        threading.Timer(1.0, lambda: webbrowser.open(url)).start()
+    uvicorn.run(
+        app,
+        host=host,
+        port=port,
+        log_level="warning" if quiet() else "info",
+        access_log=False,  # the access log would print the token of every request
+        server_header=False,
+    )
+
+
+command = studio_command

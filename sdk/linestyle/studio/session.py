@@ -1,0 +1,800 @@
+"""The state of one studio session: a shot, a model, its keyframes and the drawing of every frame.
+
+The interactive loop of the paper (§5, supplementary §3.2 and Fig. 3): the artist draws over a
+shading reference, adds the drawing as a keyframe, and the animation updates. Embedding a drawing
+takes seconds on a CPU, so an edit updates the shot **progressively**:
+
+1. the keyframe's StyleNet code z0 = E_S(drawing, maps) (milliseconds) replaces its code at once;
+2. the frames whose interpolated code changed — exactly those between the neighbouring keyframes
+   (hold extrapolation: to the shot's end where there is no neighbour) — are regenerated nearest
+   first, in growing batches (1, 3, 8, 8, …), so the edited frame and its neighbours come back first;
+3. L-BFGS refines z from z0 (supplementary eq. 1; :func:`linestyle.embed.embed` with a time budget);
+4. the same frames are regenerated with the refined code.
+
+Every frame records the code it was drawn with, its ``version`` (a session-wide counter, so a client
+asks "what changed since version N") and its ``stage``: ``"z0"`` while a keyframe it depends on is
+not refined yet, ``"refined"`` once every keyframe it depends on is (frames styled by the bundle's
+preset, before the first keyframe, are ``"refined"`` too: their code is final), ``"pending"`` before
+it was first drawn. Which frames to redraw is decided by comparing codes, not by bookkeeping, so a
+cancelled job never leaves stale frames behind: the next job redraws whatever differs.
+
+g = GeoNet(maps) per frame is cached (:class:`linestyle.render.GeometryCache`), so an edit costs one
+generator pass per changed frame.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import logging
+import os
+import tempfile
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import LineStyleError
+from .jobs import JobContext, JobManager
+from .security import SecurityConfig, StudioHTTPError, decode_image
+
+log = logging.getLogger(__name__)
+
+__all__ = ["FrameState", "KeyRecord", "StudioSession", "BATCHES"]
+
+# Frames per generator call as a regeneration proceeds: the first frame alone (it is the one the
+# artist looks at), then its neighbours, then full batches.
+BATCHES = (1, 3, 8)
+FRAME_STAGES = ("pending", "z0", "refined")
+KEY_STAGES = ("queued", "z0", "refined")
+NPR_CACHE_FRAMES = 8
+DEFAULT_LABEL = "sc1-rv1-ar0"
+EXPORT_KINDS = ("png", "gif", "svg")
+
+
+@dataclass(eq=False)
+class FrameState:
+    """The current drawing of one frame and how it was made."""
+
+    time: float
+    version: int = 0
+    stage: str = "pending"
+    code: np.ndarray | None = None  # the style code it was generated with
+    drawing: np.ndarray | None = None  # (H, W) float32, ink = 1
+    png: dict = field(default_factory=dict)  # variant → encoded bytes of this version
+
+
+@dataclass(eq=False)
+class KeyRecord:
+    """A keyframe of the session: the artist's drawing and the code embedded from it."""
+
+    time: float
+    drawing: np.ndarray | None  # (H, W) float32 ink = 1, conformed to the model size
+    stage: str = "queued"  # "queued" (no code yet) → "z0" → "refined"
+    code: np.ndarray | None = None
+    z0: np.ndarray | None = None
+    refine: bool = True
+    report: dict | None = None
+    source: str = "upload"  # "upload" | "sidecar"
+    drawing_hash: str | None = None
+    drawing_path: str | None = None  # where the sidecar says the drawing is (sidecar keyframes)
+    revision: int = 0
+
+    def to_dict(self) -> dict:
+        return {
+            "frame": self.time,
+            "stage": self.stage,
+            "refine": self.refine,
+            "source": self.source,
+            "revision": self.revision,
+            "has_drawing": self.drawing is not None,
+            "drawing_hash": self.drawing_hash,
+            "report": _short_report(self.report),
+        }
+
+
+def _short_report(report: dict | None) -> dict | None:
+    if not report:
+        return None
+    keep = ("method", "z0_loss", "final_loss", "iterations", "evaluations", "seconds", "stopped")
+    return {k: report.get(k) for k in keep if k in report}
+
+
+def _fmt(t: float) -> str:
+    return str(int(t)) if float(t).is_integer() else f"{t:g}"
+
+
+class _CancellableModel:
+    """The model, seen by :func:`linestyle.embed.embed`, with a cancellation check (and a progress
+    report) before every loss evaluation — so cancelling stops an L-BFGS run within one step."""
+
+    def __init__(self, model, ctx: JobContext, on_eval):
+        self._model = model
+        self._ctx = ctx
+        self._on_eval = on_eval
+
+    def __getattr__(self, name):
+        return getattr(self._model, name)
+
+    def embed_loss_and_grad(self, *args, **kwargs):
+        self._ctx.check()
+        out = self._model.embed_loss_and_grad(*args, **kwargs)
+        self._on_eval()
+        return out
+
+    def embed_loss(self, *args, **kwargs):
+        self._ctx.check()
+        out = self._model.embed_loss(*args, **kwargs)
+        self._on_eval()
+        return out
+
+
+class StudioSession:
+    """One opened shot with one model: frames, keyframes, jobs, exports.
+
+    Parameters
+    ----------
+    seq : :class:`linestyle.Sequence`.
+    model : :class:`linestyle.Model`.
+    output_dir : where exports, saved keyframe drawings go (created on first use).
+    embed_budget : seconds of L-BFGS per keyframe (the refinement step).
+    embed_steps : maximum L-BFGS iterations per keyframe.
+    style : bundle preset used where there are no keyframes (default: the bundle's default).
+    renderer : visibility backend ("auto", "gl", "embree").
+    security : limits for uploads (a :class:`SecurityConfig`; only its image limits are used here).
+    warm : start a job that draws every frame at once (the app does; tests may not).
+    """
+
+    def __init__(
+        self,
+        seq,
+        model,
+        output_dir: str | os.PathLike,
+        *,
+        embed_budget: float = 10.0,
+        embed_steps: int = 100,
+        style: str | None = None,
+        renderer: str = "auto",
+        security: SecurityConfig | None = None,
+        warm: bool = True,
+    ):
+        from ..render import GeometryCache, preset_code
+
+        self.seq = seq
+        self.model = model
+        self.output_dir = Path(output_dir)
+        self.embed_budget = float(embed_budget)
+        self.embed_steps = int(embed_steps)
+        self.renderer = renderer
+        self.size = tuple(model.size)
+        self.security = security or SecurityConfig(token="")
+        self.times: list[float] = [float(t) for t in seq.time_codes]
+        self._index = {t: i for i, t in enumerate(self.times)}
+        self.cache = GeometryCache.of(seq, model, self.size, renderer)
+        self.style_name = style or model.default_preset
+        self.default_code = preset_code(model, style) if model.presets else None
+        self.lock = threading.RLock()  # session state: frames, records, version
+        self.geometry_lock = threading.RLock()  # the rasterizer and the per-frame caches
+        self.version = 0
+        self.frames = {t: FrameState(t) for t in self.times}
+        self.records: dict[float, KeyRecord] = {}
+        self._npr: OrderedDict[float, dict] = OrderedDict()
+        self._stroke_styles: tuple[str, ...] | None = None
+        self.jobs = JobManager()
+        self._load_sidecar()
+        if warm:
+            self.jobs.submit("initial", self._initial_job, frame=self.times[0])
+
+    # ------------------------------------------------------------------------------------------
+    # frames and keyframes
+    # ------------------------------------------------------------------------------------------
+    def frame_time(self, text: str | float, status: int = 404) -> float:
+        """A time code of the shot from client text (a plain decimal number), else HTTP ``status``
+        (404 for a path, 400 for a form field); 400 for text that is not a number at all."""
+        s = str(text).strip()
+        if not s or len(s) > 32 or not all(c in "0123456789.-" for c in s) or s.count(".") > 1:
+            raise StudioHTTPError(400, f"frame {s[:40]!r} is not a frame number (e.g. 12 or 12.5)")
+        try:
+            t = float(s)
+        except ValueError:
+            raise StudioHTTPError(400, f"frame {s!r} is not a frame number") from None
+        for tc in self.times:
+            if abs(tc - t) < 1e-6:
+                return tc
+        raise StudioHTTPError(
+            status,
+            f"frame {s} is not a frame of the shot ({_fmt(self.times[0])}..{_fmt(self.times[-1])}, "
+            f"{len(self.times)} frames)",
+        )
+
+    def keyframes(self):
+        """The keyframes that have a code, as :class:`linestyle.Keyframes`."""
+        from ..keyframes import Keyframes
+
+        with self.lock:
+            keys = Keyframes(z_dim=self.model.z_dim)
+            for rec in sorted(self.records.values(), key=lambda r: r.time):
+                if rec.code is not None:
+                    keys.add(rec.time, rec.code, rec.drawing_path, rec.drawing_hash, rec.report)
+            return keys
+
+    def _targets(self) -> tuple[np.ndarray, list[str]]:
+        """The code every frame should be drawn with, and the stage that code is at."""
+        with self.lock:
+            coded = sorted((r for r in self.records.values() if r.code is not None),
+                           key=lambda r: r.time)  # fmt: skip
+            if not coded:
+                if self.default_code is None:
+                    raise LineStyleError(
+                        f"{self.model.path}: the bundle has no style presets; add a keyframe"
+                    )
+                codes = np.repeat(self.default_code[None], len(self.times), axis=0)
+                return codes, ["refined"] * len(self.times)
+            keys = self.keyframes()
+            codes = keys.codes_at(self.times)
+            key_t = np.array([r.time for r in coded])
+            refined = np.array([r.stage == "refined" for r in coded])
+            t = np.array(self.times)
+            nxt = np.clip(np.searchsorted(key_t, t - 1e-9), 0, len(coded) - 1)
+            prv = np.clip(np.searchsorted(key_t, t + 1e-9) - 1, 0, len(coded) - 1)
+            ok = refined[nxt] & refined[prv]
+            return codes, ["refined" if v else "z0" for v in ok]
+
+    def _publish(self, t: float, drawing: np.ndarray | None, code: np.ndarray, stage: str) -> int:
+        with self.lock:
+            fs = self.frames[t]
+            self.version += 1
+            fs.version = self.version
+            fs.stage = stage
+            fs.code = np.array(code, np.float32, copy=True)
+            if drawing is not None:
+                fs.drawing = np.asarray(drawing, np.float32)
+                fs.png = {}
+            return fs.version
+
+    def _generate(self, times: list[float], codes: np.ndarray) -> np.ndarray:
+        with self.geometry_lock:
+            g = self.cache.geometry(times)
+            maps = self.cache.maps_batch(times) if getattr(self.model, "needs_maps", True) else None
+        return np.asarray(self.model.generate(g, codes, maps), np.float32).reshape(
+            len(times), self.size[1], self.size[0]
+        )
+
+    def regenerate(self, ctx: JobContext | None, focus: float, span=(0.0, 1.0)) -> int:
+        """Redraw every frame whose code or stage differs from its target, nearest ``focus``
+        first, in growing batches; returns how many frames were drawn."""
+        codes, stages = self._targets()
+        with self.lock:
+            todo, restage = [], []
+            for i, t in enumerate(self.times):
+                fs = self.frames[t]
+                if fs.code is None or fs.drawing is None or not np.array_equal(fs.code, codes[i]):
+                    todo.append(t)
+                elif fs.stage != stages[i]:
+                    restage.append(t)
+        for t in restage:  # same pixels, new stage (a refinement that kept z0)
+            i = self._index[t]
+            self._publish(t, None, codes[i], stages[i])
+        todo.sort(key=lambda t: (abs(t - focus), t))
+        done = 0
+        sizes = list(BATCHES)
+        while done < len(todo):
+            if ctx is not None:
+                ctx.check()
+            n = sizes.pop(0) if len(sizes) > 1 else sizes[0]
+            chunk = todo[done : done + n]
+            idx = [self._index[t] for t in chunk]
+            out = self._generate(chunk, codes[idx])
+            if ctx is not None:
+                ctx.check()  # a cancelled job publishes nothing more
+            for t, i, d in zip(chunk, idx, out, strict=True):
+                self._publish(t, d, codes[i], stages[i])
+            done += len(chunk)
+            if ctx is not None:
+                ctx.mark("first_frame")
+                lo, hi = span
+                ctx.progress(
+                    lo + (hi - lo) * done / len(todo), message=f"{done}/{len(todo)} frames"
+                )
+        return done
+
+    def _initial_job(self, ctx: JobContext) -> dict:
+        ctx.progress(0.0, "drawing", "drawing every frame")
+        n = self.regenerate(ctx, self.times[0])
+        self.stroke_styles()  # warm the stroke-style list while nobody waits for it
+        return {"frames": n}
+
+    # ------------------------------------------------------------------------------------------
+    # images
+    # ------------------------------------------------------------------------------------------
+    def maps(self, t: float) -> np.ndarray:
+        with self.geometry_lock:
+            return self.cache.maps(t)
+
+    def shading(self, t: float) -> np.ndarray:
+        """The shading reference of the paper's UI (supp. Fig. 3): a grey headlight shading from
+        N·V, white background — (H, W) uint8."""
+        m = self.maps(t)
+        covered = m[1] > 0  # depth is 0 on the background only (DESIGN §4)
+        grey = 0.30 + 0.65 * np.clip(m[0], 0.0, 1.0)
+        return np.where(covered, np.rint(grey * 255), 255).astype(np.uint8)
+
+    def map_preview(self, t: float, channel: str) -> np.ndarray:
+        from ..maps import CHANNELS, PREVIEW_RANGES, _lut
+
+        if channel not in CHANNELS:
+            raise StudioHTTPError(
+                404, f"no geometry map {channel!r}; channels are {', '.join(CHANNELS)}"
+            )
+        m = self.maps(t)
+        c = CHANNELS.index(channel)
+        lo, hi = PREVIEW_RANGES[channel]
+        lut = _lut()
+        u = np.clip((m[c] - lo) * ((len(lut) - 1) / (hi - lo)), 0, len(lut) - 1)
+        out = lut[np.rint(np.nan_to_num(u)).astype(np.intp)]
+        out[~(m[1] > 0)] = 255
+        return out
+
+    def npr(self, t: float, label: str) -> np.ndarray:
+        """The NPR drawing of a family/level mix (``sc1-rv2-ar0``) at frame ``t``: (H, W) ink."""
+        from ..dataset import compose, parse_label
+        from ..errors import DatasetError
+
+        try:
+            style = parse_label(label)
+        except DatasetError:
+            raise StudioHTTPError(
+                400, f"NPR label {str(label)[:40]!r} is not sc{{i}}-rv{{j}}-ar{{k}} with 0..3"
+            ) from None
+        if style.kind != "npr":
+            raise StudioHTTPError(400, f"{label}: only sc{{i}}-rv{{j}}-ar{{k}} mixes are drawn")
+        with self.geometry_lock:
+            layers = self._npr.get(t)
+            if layers is None:
+                from ..npr import layers as npr_layers
+
+                raw = npr_layers(self.seq, t, self.size, renderer=self.renderer)
+                layers = {
+                    k: np.rint(np.clip(v, 0, 1) * 255).astype(np.uint8) for k, v in raw.items()
+                }
+                self._npr[t] = layers
+                while len(self._npr) > NPR_CACHE_FRAMES:
+                    self._npr.popitem(last=False)
+            else:
+                self._npr.move_to_end(t)
+        return compose(layers, style.label).astype(np.float32) / 255.0
+
+    def drawing(self, t: float) -> tuple[np.ndarray, int, str]:
+        """The current drawing of frame ``t``, its version and stage (drawn now if never drawn)."""
+        with self.lock:
+            fs = self.frames[t]
+            if fs.drawing is not None:
+                return fs.drawing, fs.version, fs.stage
+        codes, stages = self._targets()
+        i = self._index[t]
+        d = self._generate([t], codes[i : i + 1])[0]
+        with self.lock:
+            fs = self.frames[t]
+            if fs.drawing is None:  # nobody drew it meanwhile
+                self._publish(t, d, codes[i], stages[i])
+            return fs.drawing, fs.version, fs.stage
+
+    def drawing_png(self, t: float, transparent: bool = False) -> tuple[bytes, int, str]:
+        drawing, version, stage = self.drawing(t)
+        key = "rgba" if transparent else "grey"
+        with self.lock:
+            fs = self.frames[t]
+            cached = fs.png.get(key) if fs.version == version else None
+        if cached is None:
+            cached = encode_drawing(drawing, transparent)
+            with self.lock:
+                if fs.version == version:
+                    fs.png[key] = cached
+        return cached, version, stage
+
+    def key_drawing(self, t: float) -> np.ndarray:
+        with self.lock:
+            rec = self.records.get(t)
+        if rec is None:
+            raise StudioHTTPError(404, f"no keyframe at frame {_fmt(t)}")
+        if rec.drawing is None:
+            raise StudioHTTPError(404, f"the keyframe at frame {_fmt(t)} has no drawing")
+        return rec.drawing
+
+    # ------------------------------------------------------------------------------------------
+    # edits
+    # ------------------------------------------------------------------------------------------
+    def read_upload(self, data: bytes) -> np.ndarray:
+        """An uploaded drawing as (H, W) ink = 1 conformed to the model size (fit, never stretch).
+
+        The format and the pixel dimensions are checked from the header before decoding."""
+        from ..imaging import read_drawing
+
+        decode_image(data, self.security)  # raises 400 / 413
+        with tempfile.TemporaryDirectory(prefix="linestyle-studio-") as tmp:
+            path = Path(tmp) / "upload.img"  # a name chosen here, never by the client
+            path.write_bytes(data)
+            ink = read_drawing(path, size=self.size)
+        if float(ink.max(initial=0.0)) < 0.05:
+            raise StudioHTTPError(400, "the drawing is empty (no ink); draw some lines first")
+        return ink
+
+    def add_keyframe(self, t: float, drawing: np.ndarray, refine: bool = True, replace=None):
+        """Add (``replace=False``), replace (``True``) or set (``None``) the keyframe at ``t``;
+        returns the job that embeds it and updates the shot."""
+        with self.lock:
+            old = self.records.get(t)
+            if replace is False and old is not None:
+                raise StudioHTTPError(
+                    409,
+                    f"frame {_fmt(t)} is already a keyframe; replace it with PUT "
+                    f"/api/keyframes/{_fmt(t)}",
+                )
+            if replace is True and old is None:
+                raise StudioHTTPError(
+                    404,
+                    f"no keyframe at frame {_fmt(t)} to replace; add it with POST /api/keyframes",
+                )
+            digest = hashlib.sha256(np.ascontiguousarray(drawing, np.float32).tobytes()).hexdigest()
+            rec = KeyRecord(
+                t,
+                np.asarray(drawing, np.float32),
+                refine=bool(refine),
+                drawing_hash=digest,
+                revision=(old.revision + 1) if old is not None else 0,
+            )
+            # Until z0 is known the old code (if any) keeps styling the shot.
+            if old is not None:
+                rec.code = old.code
+            self.records[t] = rec
+            kind = "replace" if old is not None else "add"
+            return self.jobs.submit(kind, lambda ctx: self._edit_job(ctx, t), frame=t,
+                                    supersede=True)  # fmt: skip
+
+    def delete_keyframe(self, t: float):
+        with self.lock:
+            if t not in self.records:
+                raise StudioHTTPError(404, f"no keyframe at frame {_fmt(t)}; {self._have()}")
+            del self.records[t]
+            return self.jobs.submit("delete", lambda ctx: self._edit_job(ctx, t), frame=t,
+                                    supersede=True)  # fmt: skip
+
+    def refine_keyframe(self, t: float):
+        with self.lock:
+            rec = self.records.get(t)
+            if rec is None:
+                raise StudioHTTPError(404, f"no keyframe at frame {_fmt(t)}; {self._have()}")
+            if rec.drawing is None:
+                raise StudioHTTPError(
+                    409, f"the keyframe at frame {_fmt(t)} has no drawing to refine against"
+                )
+            rec.refine = True
+            if rec.stage == "refined":
+                rec.stage = "z0"
+            return self.jobs.submit("refine", lambda ctx: self._edit_job(ctx, t), frame=t,
+                                    supersede=True)  # fmt: skip
+
+    def _have(self) -> str:
+        if not self.records:
+            return "there are no keyframes"
+        return "keyframes are at " + ", ".join(_fmt(t) for t in sorted(self.records))
+
+    def _edit_job(self, ctx: JobContext, focus: float) -> dict:
+        """Bring the shot up to date after an edit at ``focus``: z0 for new keyframes and the
+        frames they change (nearest first), then L-BFGS refinement and the same frames again.
+
+        Keyframes left unfinished by cancelled jobs are completed too, after the focus."""
+
+        def by_distance(records):
+            return sorted(records, key=lambda r: (abs(r.time - focus), r.time))
+
+        done = {"z0": [], "refined": [], "frames": 0}
+        # Phase 1: StyleNet codes, then the frames they change.
+        ctx.progress(0.0, "z0", "StyleNet code")
+        with self.lock:
+            queued = by_distance(r for r in self.records.values() if r.stage == "queued")
+        if not queued:
+            done["frames"] += self.regenerate(ctx, focus, (0.0, 0.3))
+        for rec in queued:
+            ctx.check()
+            z0 = self._z0(rec)
+            with self.lock:
+                if self.records.get(rec.time) is not rec:
+                    continue
+                rec.z0, rec.code, rec.stage = z0, z0, "z0"
+                rec.report = None
+            done["z0"].append(rec.time)
+            done["frames"] += self.regenerate(ctx, rec.time, (0.0, 0.3))
+        ctx.mark("z0_done")
+        # Phase 2: refinement (L-BFGS), then the same frames again.
+        with self.lock:
+            pending = by_distance(
+                r for r in self.records.values()
+                if r.stage == "z0" and r.refine and r.drawing is not None
+            )  # fmt: skip
+        for n, rec in enumerate(pending):
+            ctx.check()
+            lo = 0.3 + 0.7 * n / len(pending)
+            hi = 0.3 + 0.7 * (n + 1) / len(pending)
+            z, report = self._refine(ctx, rec, (lo, lo + 0.8 * (hi - lo)))
+            with self.lock:
+                if self.records.get(rec.time) is not rec:
+                    continue
+                rec.code, rec.stage, rec.report = z, "refined", report
+            done["refined"].append(rec.time)
+            ctx.progress(lo + 0.8 * (hi - lo), "refined", f"refined frame {_fmt(rec.time)}")
+            done["frames"] += self.regenerate(ctx, rec.time, (lo + 0.8 * (hi - lo), hi))
+        # Anything else that differs (stage-only changes, a delete with nothing to refine).
+        done["frames"] += self.regenerate(ctx, focus)
+        ctx.mark("refined_done")
+        return done
+
+    def _z0(self, rec: KeyRecord) -> np.ndarray:
+        """z0 = StyleNet(drawing, maps) of the keyframe, drawing prepared like the training data
+        (the start of supplementary §2's optimisation)."""
+        from ..embed import prepare_drawing, training_stroke_width
+
+        maps = self.maps(rec.time)
+        target = prepare_drawing(rec.drawing, training_stroke_width(self.size))
+        return np.asarray(self.model.encode_style(target, maps), np.float32).reshape(-1)
+
+    def _refine(self, ctx: JobContext, rec: KeyRecord, span) -> tuple[np.ndarray, dict]:
+        from ..embed import embed
+
+        maps = self.maps(rec.time)
+        start = time.perf_counter()
+        budget = self.embed_budget
+        lo, hi = span
+
+        def on_eval():
+            frac = min((time.perf_counter() - start) / max(budget, 1e-3), 1.0)
+            ctx.progress(lo + (hi - lo) * frac, "refine", f"L-BFGS on frame {_fmt(rec.time)}")
+
+        ctx.progress(lo, "refine", f"L-BFGS on frame {_fmt(rec.time)}")
+        proxy = _CancellableModel(self.model, ctx, on_eval)
+        z, report = embed(
+            proxy, rec.drawing, maps, method="gradient", steps=self.embed_steps, time_budget=budget
+        )
+        return np.asarray(z, np.float32).reshape(-1), report.as_dict()
+
+    # ------------------------------------------------------------------------------------------
+    # status
+    # ------------------------------------------------------------------------------------------
+    def status(self, since: int = 0) -> dict:
+        with self.lock:
+            frames = [
+                {"frame": fs.time, "version": fs.version, "stage": fs.stage}
+                for fs in self.frames.values()
+                if fs.version > since
+            ]
+            counts = {s: 0 for s in FRAME_STAGES}
+            for fs in self.frames.values():
+                counts[fs.stage] += 1
+            version = self.version
+        active = [j.to_dict() for j in self.jobs.list(active_only=True)]
+        return {"version": version, "frames": frames, "stages": counts, "jobs": active}
+
+    def keyframe_list(self) -> list[dict]:
+        with self.lock:
+            return [self.records[t].to_dict() for t in sorted(self.records)]
+
+    def stroke_styles(self) -> tuple[str, ...]:
+        if self._stroke_styles is None:
+            try:
+                from ..strokes import load_style_set
+
+                self._stroke_styles = tuple(load_style_set().style_names)
+            except Exception as exc:  # the stroke module is optional for the studio
+                log.warning("stroke styles unavailable: %s", exc)
+                self._stroke_styles = ()
+        return self._stroke_styles
+
+    # ------------------------------------------------------------------------------------------
+    # sidecar
+    # ------------------------------------------------------------------------------------------
+    def _load_sidecar(self) -> None:
+        from ..imaging import read_drawing
+        from ..usd import load_keyframes
+
+        stored = load_keyframes(self.seq.path)
+        if stored is None or not len(stored):
+            return
+        stored.check_z_dim(self.model.z_dim, str(self.model.path))
+        for key in stored:
+            t = self.frame_time(key.time) if key.time in self else None
+            if t is None:
+                log.warning("sidecar keyframe at %s is not a frame of the shot; skipped", key.time)
+                continue
+            drawing = None
+            if key.drawing and Path(key.drawing).is_file():
+                try:
+                    drawing = read_drawing(key.drawing, size=self.size)
+                except LineStyleError as exc:
+                    log.warning("keyframe drawing %s: %s", key.drawing, exc)
+            self.records[t] = KeyRecord(
+                t,
+                drawing,
+                stage="refined",
+                code=np.asarray(key.code, np.float32),
+                refine=False,
+                report=key.report,
+                source="sidecar",
+                drawing_hash=key.drawing_hash,
+                drawing_path=key.drawing,
+            )
+        log.info("%s: %d keyframes from the sidecar", self.seq.path, len(self.records))
+
+    def __contains__(self, t) -> bool:
+        return any(abs(float(t) - tc) < 1e-6 for tc in self.times)
+
+    def save(self) -> dict:
+        """Write the keyframes that have a code to the shot's sidecar layer; uploaded drawings are
+        written to ``output_dir/keyframes/`` and referenced from the sidecar with their hash."""
+        from ..imaging import write_drawing
+        from ..keyframes import Keyframes, file_sha256
+        from ..render import frame_filename
+        from ..usd import save_keyframes
+
+        keys = Keyframes(z_dim=self.model.z_dim)
+        skipped, unrefined = [], []
+        with self.lock:
+            records = [self.records[t] for t in sorted(self.records)]
+        for rec in records:
+            if rec.code is None:
+                skipped.append(rec.time)
+                continue
+            if rec.stage != "refined":
+                unrefined.append(rec.time)
+            path, digest = rec.drawing_path, rec.drawing_hash
+            if rec.source == "upload" and rec.drawing is not None:
+                out = self.output_dir / "keyframes" / frame_filename(rec.time, prefix="key")
+                write_drawing(out, rec.drawing)
+                path, digest = str(out.resolve()), file_sha256(out)
+            keys.add(rec.time, rec.code, path, digest, rec.report)
+        sidecar = save_keyframes(
+            self.seq.path,
+            keys,
+            model=str(Path(self.model.path).resolve()),
+            size=self.size,
+            camera=getattr(self.seq, "camera_path", None) or None,
+            z_dim=self.model.z_dim,
+        )
+        return {
+            "sidecar": str(sidecar),
+            "keyframes": keys.times,
+            "skipped": skipped,
+            "unrefined": unrefined,
+        }
+
+    # ------------------------------------------------------------------------------------------
+    # export
+    # ------------------------------------------------------------------------------------------
+    def export(self, kind: str, stroke_style: str | None = None):
+        if kind not in EXPORT_KINDS:
+            raise StudioHTTPError(400, f"export kind {str(kind)[:20]!r}: choose png, gif or svg")
+        if stroke_style is not None:
+            styles = self.stroke_styles()
+            if stroke_style not in styles:
+                raise StudioHTTPError(
+                    400,
+                    f"unknown stroke style {str(stroke_style)[:40]!r}; styles are "
+                    f"{', '.join(styles) or 'none (the stroke module is unavailable)'}",
+                )
+        return self.jobs.submit(
+            "export", lambda ctx: self._export_job(ctx, kind, stroke_style), lane="export"
+        )
+
+    def _current_drawings(self, ctx: JobContext) -> list[np.ndarray]:
+        """Every frame drawn with the current codes (reusing frames that are up to date)."""
+        codes, _ = self._targets()
+        out: list[np.ndarray | None] = []
+        missing = []
+        with self.lock:
+            for i, t in enumerate(self.times):
+                fs = self.frames[t]
+                ok = fs.drawing is not None and fs.code is not None
+                if ok and np.array_equal(fs.code, codes[i]):
+                    out.append(fs.drawing)
+                else:
+                    out.append(None)
+                    missing.append(i)
+        for start in range(0, len(missing), 8):
+            ctx.check()
+            idx = missing[start : start + 8]
+            drawn = self._generate([self.times[i] for i in idx], codes[idx])
+            for i, d in zip(idx, drawn, strict=True):
+                out[i] = d
+            ctx.progress(0.3 * (start + len(idx)) / len(missing), "drawing")
+        return out
+
+    def _export_job(self, ctx: JobContext, kind: str, stroke_style: str | None) -> dict:
+        from ..cli.render import _write_preview
+        from ..imaging import write_drawing
+        from ..render import frame_filename
+
+        drawings = self._current_drawings(ctx)
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        stem = Path(str(self.seq.path)).name.split(".")[0] or "shot"
+        name = f"{stem}-{stamp}-{kind}" + (f"-{stroke_style}" if stroke_style else "")
+        base = self.output_dir
+        n = 1
+        while (base / name).exists() or (base / f"{name}.gif").exists():
+            n += 1
+            name = f"{stem}-{stamp}-{kind}-{n}"
+        files: list[Path] = []
+        frames = list(zip(self.times, drawings, strict=True))
+        if stroke_style is not None or kind == "svg":
+            frames = self._strokes(
+                ctx, frames, stroke_style, base / name if kind == "svg" else None
+            )
+            if kind == "svg":
+                files = sorted((base / name).glob("*.svg"))
+        if kind == "png":
+            folder = base / name
+            for i, (t, d) in enumerate(frames):
+                ctx.check()
+                files.append(write_drawing(folder / frame_filename(t), d))
+                ctx.progress(0.6 + 0.4 * (i + 1) / len(frames), "writing")
+        elif kind == "gif":
+            path = base / f"{name}.gif"
+            ctx.progress(0.7, "writing")
+            _write_preview(path, [d for _, d in frames], self.seq.fps)
+            files.append(path)
+        return {
+            "kind": kind,
+            "stroke_style": stroke_style,
+            "folder": str(base.resolve()),
+            "files": [str(p.relative_to(base)) for p in files],
+            "frames": len(self.times),
+        }
+
+    def _strokes(self, ctx, frames, style, svg_dir):
+        """Vectorise every frame (:mod:`linestyle.strokes`), restyle into ``style`` (None: keep the
+        generated look), write SVGs to ``svg_dir``; returns the frames to write as rasters."""
+        try:
+            from ..strokes.pipeline import RenderStrokes
+        except ImportError as exc:  # pragma: no cover - the strokes module ships with the SDK
+            raise StudioHTTPError(501, f"stroke export is unavailable ({exc})") from None
+        strokes = RenderStrokes(self.seq, self.size, style, svg_dir, None, False, self.renderer)
+        out = []
+        try:
+            for i, (t, d) in enumerate(strokes.wrap(iter(frames))):
+                ctx.check()
+                out.append((t, d))
+                ctx.progress(0.3 + 0.3 * (i + 1) / len(frames), "strokes")
+        finally:
+            strokes.finish(None)
+        return out
+
+    def close(self) -> None:
+        self.jobs.close()
+
+
+def encode_drawing(drawing: np.ndarray, transparent: bool = False) -> bytes:
+    """PNG bytes of a drawing: black ink on white (grey PNG), or black ink on transparent (RGBA)."""
+    from PIL import Image
+
+    from ..imaging import to_uint8
+
+    ink = np.clip(np.asarray(drawing, np.float32), 0.0, 1.0)
+    if transparent:
+        rgba = np.zeros(ink.shape + (4,), np.uint8)
+        rgba[..., 3] = to_uint8(ink)
+        img = Image.fromarray(rgba)
+    else:
+        img = Image.fromarray(to_uint8(1.0 - ink))
+    buf = io.BytesIO()
+    img.save(buf, format="PNG", compress_level=1)
+    return buf.getvalue()
+
+
+def encode_png(image: np.ndarray) -> bytes:
+    """PNG bytes of a uint8 (H, W) or (H, W, 3) image."""
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.asarray(image, np.uint8)).save(buf, format="PNG", compress_level=1)
+    return buf.getvalue()

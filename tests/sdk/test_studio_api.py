@@ -1,0 +1,620 @@
+"""The studio back end through its HTTP API (Starlette TestClient): every endpoint, the rejected
+requests (token, Host, Origin, traversal, oversize, bad frames, undecodable images), the progressive
+update (z0 frames before refined ones, nearest first, only between the neighbouring keyframes),
+cancellation, export and the sidecar."""
+
+from __future__ import annotations
+
+import io
+import json
+import shutil
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("starlette")
+pytest.importorskip("multipart")
+
+from PIL import Image  # noqa: E402
+
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore")
+    from starlette.testclient import TestClient  # noqa: E402
+
+import linestyle as ls  # noqa: E402
+from linestyle.studio import app as app_module  # noqa: E402
+from linestyle.studio.app import create_app  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+SHOT = ROOT / "examples" / "shots" / "spot_turntable.usdc"
+MODEL = ROOT / "tests" / "data" / "tiny_model"
+TOKEN = "test-token-123"
+PORT = 8765
+BASE = f"http://127.0.0.1:{PORT}"
+AUTH = {"X-LineStyle-Token": TOKEN}
+
+
+@pytest.fixture(scope="module")
+def shot(tmp_path_factory) -> Path:
+    """A private copy of the shot: saving writes its sidecar beside it."""
+    folder = tmp_path_factory.mktemp("shot")
+    path = folder / SHOT.name
+    shutil.copy(SHOT, path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def seq(shot):
+    return ls.open_stage(shot)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return ls.load_model(MODEL, threads=2)
+
+
+@pytest.fixture
+def make_client(seq, model, tmp_path):
+    """``make_client(**create_app options)`` → TestClient on 127.0.0.1:8765; closed after the test."""
+    apps = []
+
+    def make(**kw):
+        kw.setdefault("embed_budget", 0.6)
+        kw.setdefault("warm", False)
+        app = create_app(seq, model, tmp_path / "out", token=TOKEN, port=PORT, **kw)
+        apps.append(app)
+        return TestClient(app, base_url=BASE)
+
+    yield make
+    for app in apps:
+        app.state.session.close()
+
+
+@pytest.fixture
+def client(make_client):
+    return make_client()
+
+
+def session_of(client):
+    return client.app.state.session
+
+
+def png_bytes(ink: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    Image.fromarray(np.rint((1.0 - np.clip(ink, 0, 1)) * 255).astype(np.uint8)).save(buf, "PNG")
+    return buf.getvalue()
+
+
+def npr_drawing(client, t: float, label: str = "sc1-rv1-ar0") -> bytes:
+    r = client.get(f"/api/frame/{t:g}/npr.png?label={label}", headers=AUTH)
+    assert r.status_code == 200
+    return r.content
+
+
+def upload(client, t, data: bytes, method="POST", refine=True, path=None):
+    fields = {"refine": "1" if refine else "0"}
+    if t is not None and method == "POST":
+        fields["frame"] = str(t)
+    return client.request(
+        method,
+        path or ("/api/keyframes" if method == "POST" else f"/api/keyframes/{t}"),
+        headers=AUTH,
+        files={"drawing": ("d.png", data, "image/png")},
+        data=fields,
+    )
+
+
+def wait_job(client, job_id: str, timeout: float = 30.0) -> dict:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        job = client.get(f"/api/jobs/{job_id}", headers=AUTH).json()
+        if job["state"] in ("done", "cancelled", "failed"):
+            return job
+        time.sleep(0.02)
+    raise AssertionError(f"job {job_id} did not finish in {timeout} s")
+
+
+def decode(data: bytes) -> np.ndarray:
+    return np.asarray(Image.open(io.BytesIO(data)))
+
+
+# -- security ------------------------------------------------------------------------------------
+def test_token_is_required_on_every_request(client):
+    for path in ("/", "/api/shot", "/api/frame/0/drawing.png", "/static/app.js", "/nope"):
+        r = client.get(path)
+        assert r.status_code == 401, path
+        assert "token" in r.json()["error"]
+        assert r.headers["www-authenticate"] == "Bearer"
+    assert client.post("/api/save").status_code == 401
+    assert client.delete("/api/keyframes/3").status_code == 401
+    for bad in (
+        {"X-LineStyle-Token": "wrong"},
+        {"Authorization": "Bearer wrong"},
+        {"X-LineStyle-Token": TOKEN[:-1]},
+    ):
+        assert client.get("/api/shot", headers=bad).status_code == 403
+    assert client.get("/api/shot?token=wrong").status_code == 403
+    # A right token next to a wrong one is still refused.
+    assert client.get("/api/shot?token=wrong", headers=AUTH).status_code == 403
+    for good in ({"X-LineStyle-Token": TOKEN}, {"Authorization": f"Bearer {TOKEN}"}):
+        assert client.get("/api/shot", headers=good).status_code == 200
+    assert client.get(f"/api/shot?token={TOKEN}").status_code == 200
+
+
+def test_token_cookie_serves_the_page_but_cannot_change_state(make_client):
+    client = make_client()
+    r = client.get(f"/?token={TOKEN}")
+    assert r.status_code == 200
+    cookie = r.headers["set-cookie"]
+    assert cookie.startswith(f"linestyle_token_{PORT}={TOKEN}")
+    assert "HttpOnly" in cookie and "SameSite=Strict" in cookie
+    # The page's own loads (static files, <img>) ride on the cookie ...
+    assert client.get("/api/shot").status_code == 200
+    assert client.get("/api/frame/0/shading.png").status_code == 200
+    # ... but a state-changing request must carry the token itself (no CSRF through the cookie).
+    r = client.post("/api/save")
+    assert r.status_code == 401 and "X-LineStyle-Token" in r.json()["error"]
+    assert client.delete("/api/keyframes/0").status_code == 401
+
+
+def test_security_headers(client):
+    r = client.get("/api/shot", headers=AUTH)
+    assert r.headers["x-frame-options"] == "DENY"
+    assert r.headers["referrer-policy"] == "no-referrer"
+    assert r.headers["x-content-type-options"] == "nosniff"
+    assert "frame-ancestors 'none'" in r.headers["content-security-policy"]
+    assert "access-control-allow-origin" not in r.headers
+
+
+@pytest.mark.parametrize(
+    "host",
+    [
+        "evil.example",
+        f"evil.example:{PORT}",
+        f"127.0.0.1.evil.example:{PORT}",
+        f"127.0.0.1:{PORT + 1}",
+        f"localhost:{PORT}@evil.example",
+        "",
+    ],
+)
+def test_foreign_host_is_refused(client, host):
+    r = client.get("/api/shot", headers={**AUTH, "Host": host})
+    assert r.status_code == 403
+    assert "not allowed" in r.json()["error"]
+
+
+@pytest.mark.parametrize("host", [f"127.0.0.1:{PORT}", f"localhost:{PORT}", f"[::1]:{PORT}"])
+def test_loopback_hosts_are_allowed(client, host):
+    assert client.get("/api/shot", headers={**AUTH, "Host": host}).status_code == 200
+
+
+def test_foreign_origin_is_refused(client):
+    for origin in (
+        "http://evil.example",
+        f"http://evil.example:{PORT}",
+        f"http://127.0.0.1:{PORT + 1}",
+    ):
+        r = client.post("/api/save", headers={**AUTH, "Origin": origin})
+        assert r.status_code == 403 and "origin" in r.json()["error"]
+        assert client.get("/api/shot", headers={**AUTH, "Origin": origin}).status_code == 403
+    assert client.post("/api/save", headers={**AUTH, "Origin": "null"}).status_code == 403
+    r = client.post("/api/jobs/x/cancel", headers={**AUTH, "Sec-Fetch-Site": "cross-site"})
+    assert r.status_code == 403
+    # The studio's own origin passes the guard (404: there is no such job).
+    r = client.post("/api/jobs/x/cancel", headers={**AUTH, "Origin": BASE})
+    assert r.status_code == 404
+
+
+def test_no_client_path_reaches_the_file_system(client, monkeypatch, tmp_path):
+    static = tmp_path / "static"
+    (static / "sub").mkdir(parents=True)
+    (static / "index.html").write_text("<!doctype html><title>studio page</title>")
+    (static / "app.js").write_text("export const ok = 1;")
+    (static / "sub" / "x.css").write_text("body {}")
+    (tmp_path / "secret.txt").write_text("TOP-SECRET-CONTENT")
+    monkeypatch.setattr(app_module, "STATIC_DIR", static)
+    r = client.get("/", headers=AUTH)
+    assert r.status_code == 200 and "studio page" in r.text
+    r = client.get("/static/app.js", headers=AUTH)
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/javascript")
+    assert client.get("/static/sub/x.css", headers=AUTH).status_code == 200
+    for path in (
+        "/static/../secret.txt",
+        "/static/%2e%2e/secret.txt",
+        "/static/..%2Fsecret.txt",
+        "/static/sub/../../secret.txt",
+        "/static//etc/passwd",
+        "/static/%2Fetc%2Fpasswd",
+        "/static/sub/%2e%2e/%2e%2e/secret.txt",
+    ):
+        r = client.get(path, headers=AUTH)
+        assert r.status_code == 404, path
+        assert "TOP-SECRET" not in r.text
+    for path in (
+        "/api/frame/..%2F..%2Fetc%2Fpasswd/drawing.png",
+        "/api/frame/%2e%2e/drawing.png",
+        "/api/frame/0/maps/..%2F..%2Fsecret.png",
+        "/api/keyframes/..%2Fsecret.txt",
+        "/api/jobs/..%2F..%2Fsecret/files/0",
+    ):
+        r = client.get(path, headers=AUTH)
+        assert r.status_code in (400, 404), path
+        assert "TOP-SECRET" not in r.text
+
+
+def test_fallback_page_without_static_files(client, monkeypatch, tmp_path):
+    monkeypatch.setattr(app_module, "STATIC_DIR", tmp_path / "none")
+    r = client.get("/", headers=AUTH)
+    assert r.status_code == 200 and "HTTP API is running" in r.text
+
+
+# -- shot and frame images --------------------------------------------------------------------
+def test_shot_info(client, seq, model):
+    info = client.get("/api/shot", headers=AUTH).json()
+    assert info["frames"] == [float(t) for t in seq.time_codes]
+    assert len(info["frames"]) == 48 and info["fps"] == seq.fps
+    assert info["resolution"] == [64, 64]
+    assert info["keyframes"] == []
+    assert info["default_preset"] == model.default_preset
+    assert model.default_preset in info["presets"]
+    assert set(info["stroke_styles"]) >= {"generic", "jaggy", "brushy"}
+    assert info["limits"]["max_upload_bytes"] > 0
+    assert info["model"]["z_dim"] == model.z_dim
+
+
+def test_frame_images(client):
+    r = client.get("/api/frame/12/shading.png", headers=AUTH)
+    assert r.status_code == 200 and r.headers["content-type"] == "image/png"
+    shading = decode(r.content)
+    assert shading.shape == (64, 64)
+    assert shading[0, 0] == 255 and shading.min() < 200  # white paper, grey shape
+    for channel in ("ndotv", "depth", "dwkr", "k1_pos", "k1_neg", "q1"):
+        r = client.get(f"/api/frame/12/maps/{channel}.png", headers=AUTH)
+        assert r.status_code == 200
+        rgb = decode(r.content)
+        assert rgb.shape == (64, 64, 3)
+        assert (rgb[0, 0] == 255).all()  # background white
+    r = client.get("/api/frame/12/maps/normals.png", headers=AUTH)
+    assert r.status_code == 404 and "channels are" in r.json()["error"]
+    sparse = decode(npr_drawing(client, 12, "sc3-rv3-ar3"))
+    dense = decode(npr_drawing(client, 12, "sc0-rv0-ar0"))
+    assert sparse.shape == (64, 64)
+    assert (dense < 128).sum() >= (sparse < 128).sum() > 0  # level 0 has the most lines
+    for label in ("sc4-rv0-ar0", "canny1", "../../x", "sc1_rv1_ar1"):
+        r = client.get(f"/api/frame/12/npr.png?label={label}", headers=AUTH)
+        assert r.status_code == 400, label
+    r = client.get("/api/frame/12/npr.png?label=sc1-rv1-ar0&transparent=1", headers=AUTH)
+    assert decode(r.content).shape == (64, 64, 4)
+
+
+def test_drawing_has_version_stage_and_etag(client):
+    r = client.get("/api/frame/5/drawing.png", headers=AUTH)
+    assert r.status_code == 200
+    drawing = decode(r.content)
+    assert drawing.shape == (64, 64) and drawing.min() < 128  # the preset draws some ink
+    version = int(r.headers["x-linestyle-version"])
+    assert version >= 1 and r.headers["x-linestyle-stage"] == "refined"
+    etag = r.headers["etag"]
+    again = client.get("/api/frame/5/drawing.png", headers={**AUTH, "If-None-Match": etag})
+    assert again.status_code == 304 and again.content == b""
+    rgba = decode(client.get("/api/frame/5/drawing.png?transparent=1", headers=AUTH).content)
+    assert rgba.shape == (64, 64, 4)
+    np.testing.assert_allclose(rgba[..., 3].astype(int), 255 - drawing.astype(int), atol=1)
+
+
+@pytest.mark.parametrize(
+    "frame,status",
+    [("48", 404), ("-1", 404), ("3.5", 404), ("abc", 400), ("nan", 400), ("inf", 400),
+     ("1e3", 400), ("0x1", 400), ("1-2", 400)],
+)  # fmt: skip
+def test_bad_frame(client, frame, status):
+    for what in ("drawing.png", "shading.png", "maps/depth.png", "npr.png"):
+        r = client.get(f"/api/frame/{frame}/{what}", headers=AUTH)
+        assert r.status_code == status, (frame, what)
+        assert "frame" in r.json()["error"]
+    assert client.delete(f"/api/keyframes/{frame}", headers=AUTH).status_code == status
+
+
+# -- uploads ---------------------------------------------------------------------------------------
+def test_rejected_uploads(make_client):
+    client = make_client(max_body=200_000, max_image_side=1024)
+    good = npr_drawing(client, 10)
+    r = upload(client, 10, b"\x89PNG\r\n\x1a\n this is not a png")
+    assert r.status_code == 400 and "image" in r.json()["error"]
+    r = upload(client, 10, b"")
+    assert r.status_code == 400
+    gif = io.BytesIO()
+    Image.new("L", (8, 8), 0).save(gif, "GIF")
+    r = upload(client, 10, gif.getvalue())
+    assert r.status_code == 400 and "GIF" in r.json()["error"]
+    wide = io.BytesIO()
+    Image.new("L", (2000, 4), 0).save(wide, "PNG")  # small file, too many pixels per side
+    r = upload(client, 10, wide.getvalue())
+    assert r.status_code == 413 and "2000x4" in r.json()["error"]
+    blank = io.BytesIO()
+    Image.new("L", (64, 64), 255).save(blank, "PNG")
+    r = upload(client, 10, blank.getvalue())
+    assert r.status_code == 400 and "empty" in r.json()["error"]
+    noise = np.random.default_rng(0).integers(0, 255, (500, 500), dtype=np.uint8)
+    big = io.BytesIO()
+    Image.fromarray(noise).save(big, "PNG")
+    assert len(big.getvalue()) > 200_000
+    r = upload(client, 10, big.getvalue())
+    assert r.status_code == 413 and "larger than" in r.json()["error"]
+    # Streamed without a Content-Length, the limit still holds.
+    chunks = iter([big.getvalue()[i : i + 65536] for i in range(0, len(big.getvalue()), 65536)])
+    r = client.post(
+        "/api/keyframes",
+        headers={**AUTH, "Content-Type": "multipart/form-data; boundary=x"},
+        content=chunks,
+    )
+    assert r.status_code == 413
+    r = upload(client, 99, good)
+    assert r.status_code == 400 and "not a frame of the shot" in r.json()["error"]
+    r = upload(client, "../../etc/passwd", good)
+    assert r.status_code == 400
+    r = client.post("/api/keyframes", headers=AUTH, data={"frame": "10"})
+    assert r.status_code == 415
+    r = client.post(
+        "/api/keyframes", headers=AUTH, files={"other": ("d.png", good, "image/png")},
+        data={"frame": "10"},
+    )  # fmt: skip
+    assert r.status_code == 400 and "drawing" in r.json()["error"]
+    r = client.post("/api/keyframes", headers=AUTH, files={"drawing": ("d.png", good, "image/png")})
+    assert r.status_code == 400 and "frame" in r.json()["error"]
+    r = upload(client, 10, good, method="PUT")
+    assert r.status_code == 404  # nothing to replace
+    assert client.delete("/api/keyframes/10", headers=AUTH).status_code == 404
+    assert client.get("/api/keyframes/10/drawing.png", headers=AUTH).status_code == 404
+    assert client.get("/api/keyframes", headers=AUTH).json() == {"keyframes": []}
+
+
+# -- progressive update ----------------------------------------------------------------------------
+def record_publications(session):
+    """Wrap the session's publish step: [(frame, stage, version)] in publication order."""
+    log = []
+    original = session._publish
+
+    def publish(t, drawing, code, stage):
+        version = original(t, drawing, code, stage)
+        log.append((t, stage, version))
+        return version
+
+    session._publish = publish
+    return log
+
+
+def test_add_keyframe_progressive_update(client):
+    session = session_of(client)
+    client.get("/api/frame/0/drawing.png", headers=AUTH)
+    before = client.get("/api/frames/status", headers=AUTH).json()["version"]
+    log = record_publications(session)
+    r = upload(client, 10, npr_drawing(client, 10))
+    assert r.status_code == 202
+    body = r.json()
+    assert body["keyframe"]["frame"] == 10 and body["keyframe"]["stage"] == "queued"
+    # The first update is a z0 frame, the long poll delivers it.
+    status = client.get(f"/api/frames/status?since={before}&wait=10", headers=AUTH).json()
+    assert status["frames"] and {f["stage"] for f in status["frames"]} <= {"z0", "refined"}
+    job = wait_job(client, body["job"]["id"])
+    assert job["state"] == "done", job
+    assert job["result"]["z0"] == [10.0] and job["result"]["refined"] == [10.0]
+    t = job["timings"]
+    assert 0 < t["first_frame"] <= t["z0_done"] <= t["refined_done"]
+    # Every frame came back twice: first with z0, later refined; all z0 frames before any refined.
+    z0 = [(f, v) for f, s, v in log if s == "z0"]
+    refined = [(f, v) for f, s, v in log if s == "refined"]
+    assert sorted(f for f, _ in z0) == session.times == sorted(f for f, _ in refined)
+    assert max(v for _, v in z0) < min(v for _, v in refined)
+    # Nearest frames first: the keyframe itself, then outwards.
+    distances = [abs(f - 10) for f, _ in z0]
+    assert distances[0] == 0 and distances == sorted(distances)
+    assert [abs(f - 10) for f, _ in refined] == sorted(abs(f - 10) for f, _ in refined)
+    # The API reports the refined frames and the refined keyframe with its embedding report.
+    final = client.get(f"/api/frames/status?since={before}", headers=AUTH).json()
+    assert {f["stage"] for f in final["frames"]} == {"refined"}
+    assert final["stages"]["refined"] == 48
+    keys = client.get("/api/keyframes", headers=AUTH).json()["keyframes"]
+    assert [k["frame"] for k in keys] == [10.0] and keys[0]["stage"] == "refined"
+    report = keys[0]["report"]
+    assert report["method"] == "gradient" and report["final_loss"] <= report["z0_loss"]
+    r = client.get("/api/frame/10/drawing.png", headers=AUTH)
+    assert r.headers["x-linestyle-stage"] == "refined"
+    assert client.get("/api/keyframes/10/drawing.png", headers=AUTH).status_code == 200
+    # Adding at an existing keyframe is a conflict (replace is PUT).
+    assert upload(client, 10, npr_drawing(client, 10)).status_code == 409
+
+
+def test_only_frames_between_neighbouring_keyframes_change(client):
+    session = session_of(client)
+    for t in (10, 30):
+        job = upload(client, t, npr_drawing(client, t), refine=False).json()["job"]
+        assert wait_job(client, job["id"])["state"] == "done"
+    log = record_publications(session)
+    job = upload(client, 20, npr_drawing(client, 20, "sc0-rv2-ar1")).json()["job"]
+    assert wait_job(client, job["id"])["state"] == "done"
+    changed = {f for f, _, _ in log}
+    assert changed == {float(t) for t in range(11, 30)}
+    assert log[0][:2] == (20.0, "z0")
+    # A frame is refined once every keyframe its code depends on is: 20 itself, not 15 (10 is z0).
+    status = {f["frame"]: f["stage"] for f in client.get("/api/frames/status", headers=AUTH)
+              .json()["frames"]}  # fmt: skip
+    assert status[20.0] == "refined" and status[15.0] == status[25.0] == status[5.0] == "z0"
+    # Deleting 20 brings back exactly the frames between 10 and 30.
+    log.clear()
+    job = client.delete("/api/keyframes/20", headers=AUTH).json()["job"]
+    assert wait_job(client, job["id"])["state"] == "done"
+    assert {f for f, _, _ in log} == {float(t) for t in range(11, 30)}
+    assert [k["frame"] for k in client.get("/api/keyframes", headers=AUTH).json()["keyframes"]] == [
+        10.0,
+        30.0,
+    ]
+
+
+def test_replace_and_refine_keyframe(client):
+    session = session_of(client)
+    job = upload(client, 24, npr_drawing(client, 24), refine=False).json()["job"]
+    assert wait_job(client, job["id"])["state"] == "done"
+    z_first = session.records[24.0].code.copy()
+    r = upload(client, 24, npr_drawing(client, 24, "sc3-rv3-ar3"), method="PUT", refine=False)
+    assert r.status_code == 202 and r.json()["job"]["kind"] == "replace"
+    assert r.json()["keyframe"]["revision"] == 1
+    assert wait_job(client, r.json()["job"]["id"])["state"] == "done"
+    assert not np.array_equal(session.records[24.0].code, z_first)
+    r = client.post("/api/keyframes/24/refine", headers=AUTH)
+    assert r.status_code == 202
+    assert wait_job(client, r.json()["job"]["id"])["state"] == "done"
+    key = client.get("/api/keyframes", headers=AUTH).json()["keyframes"][0]
+    assert key["stage"] == "refined" and key["report"]["method"] == "gradient"
+
+
+def test_cancelled_job_stops(make_client):
+    client = make_client(embed_budget=60.0, embed_steps=100_000)
+    session = session_of(client)
+    job = upload(client, 16, npr_drawing(client, 16)).json()["job"]
+    end = time.monotonic() + 20
+    while client.get(f"/api/jobs/{job['id']}", headers=AUTH).json()["phase"] != "refine":
+        assert time.monotonic() < end, "the job never reached the refinement"
+        time.sleep(0.02)
+    r = client.post(f"/api/jobs/{job['id']}/cancel", headers=AUTH)
+    assert r.status_code == 200 and r.json()["cancel_requested"]
+    started = time.monotonic()
+    final = wait_job(client, job["id"], timeout=10)
+    assert final["state"] == "cancelled"
+    assert time.monotonic() - started < 5  # stopped within L-BFGS, not at the 60 s budget
+    version = session.version
+    time.sleep(0.3)
+    assert session.version == version  # nothing published after the cancel
+    key = client.get("/api/keyframes", headers=AUTH).json()["keyframes"][0]
+    assert key["stage"] == "z0"  # keeps StyleNet's code
+    # Cancelling a finished job changes nothing.
+    assert client.post(f"/api/jobs/{job['id']}/cancel", headers=AUTH).json()["state"] == "cancelled"
+    assert client.get("/api/jobs/nope", headers=AUTH).status_code == 404
+    assert client.post("/api/jobs/nope/cancel", headers=AUTH).status_code == 404
+
+
+def test_newer_edit_cancels_older_job(make_client):
+    client = make_client(embed_budget=30.0, embed_steps=100_000)
+    first = upload(client, 8, npr_drawing(client, 8)).json()["job"]
+    session_of(client).embed_budget = 0.4  # the second job refines quickly
+    second = upload(client, 40, npr_drawing(client, 40)).json()["job"]
+    old = wait_job(client, first["id"], timeout=10)
+    assert old["state"] == "cancelled" and old["superseded_by"] == second["id"]
+    new = wait_job(client, second["id"])
+    assert new["state"] == "done"
+    # The newer job finished the older keyframe's work too.
+    keys = client.get("/api/keyframes", headers=AUTH).json()["keyframes"]
+    assert [(k["frame"], k["stage"]) for k in keys] == [(8.0, "refined"), (40.0, "refined")]
+    assert client.get("/api/frames/status", headers=AUTH).json()["stages"]["refined"] == 48
+    jobs = client.get("/api/jobs", headers=AUTH).json()["jobs"]
+    assert {j["id"] for j in jobs} >= {first["id"], second["id"]}
+    assert client.get("/api/jobs?active=1", headers=AUTH).json()["jobs"] == []
+
+
+def test_delete_last_keyframe_returns_to_preset(client, model):
+    session = session_of(client)
+    preset = client.get("/api/frame/3/drawing.png", headers=AUTH).content
+    job = upload(client, 3, npr_drawing(client, 3, "sc3-rv3-ar3"), refine=False).json()["job"]
+    wait_job(client, job["id"])
+    r = client.delete("/api/keyframes/3", headers=AUTH)
+    assert r.status_code == 202 and r.json()["deleted"] == 3.0
+    assert wait_job(client, r.json()["job"]["id"])["state"] == "done"
+    assert client.get("/api/keyframes", headers=AUTH).json()["keyframes"] == []
+    np.testing.assert_array_equal(session.frames[3.0].code, model.presets[model.default_preset])
+    assert client.get("/api/frame/3/drawing.png", headers=AUTH).content == preset
+
+
+def test_events_stream(client):
+    client.get("/api/frame/0/drawing.png", headers=AUTH)
+    with client.stream("GET", "/api/events?since=0&timeout=0.3", headers=AUTH) as r:
+        assert r.headers["content-type"].startswith("text/event-stream")
+        text = "".join(r.iter_text())
+    assert "event: frames" in text
+    payload = json.loads(text.split("event: frames\ndata: ")[1].split("\n")[0])
+    assert payload["frames"][0]["frame"] == 0.0
+    assert client.get("/api/frames/status?since=x", headers=AUTH).status_code == 400
+
+
+# -- export and save -----------------------------------------------------------------------------
+def test_export(client, tmp_path):
+    out = tmp_path / "out"
+    results = {}
+    for kind, style in (("png", None), ("gif", None), ("svg", None), ("png", "brushy")):
+        r = client.post("/api/export", headers=AUTH, json={"kind": kind, "stroke_style": style})
+        assert r.status_code == 202
+        job = wait_job(client, r.json()["job"]["id"], timeout=60)
+        assert job["state"] == "done", job
+        results[(kind, style)] = job
+    files = results[("png", None)]["result"]["files"]
+    assert len(files) == 48 and files[0].endswith("frame.0000.png")
+    first = decode((out / files[0]).read_bytes())
+    np.testing.assert_array_equal(
+        first, decode(client.get("/api/frame/0/drawing.png", headers=AUTH).content)
+    )
+    gif = results[("gif", None)]["result"]["files"]
+    assert len(gif) == 1 and Image.open(out / gif[0]).n_frames == 48
+    svgs = results[("svg", None)]["result"]["files"]
+    assert len(svgs) == 48 and (out / svgs[0]).read_text().lstrip().startswith("<")
+    assert "<path" in "".join((out / s).read_text() for s in svgs)
+    brushy = results[("png", "brushy")]["result"]["files"]
+    assert len(brushy) == 48 and "brushy" in brushy[0]
+    job_id = results[("gif", None)]["id"]
+    r = client.get(f"/api/jobs/{job_id}/files/0", headers=AUTH)
+    assert r.status_code == 200 and r.content[:6] == b"GIF89a"
+    assert client.get(f"/api/jobs/{job_id}/files/1", headers=AUTH).status_code == 404
+    assert client.get(f"/api/jobs/{job_id}/files/-1", headers=AUTH).status_code == 404
+    for body in ({"kind": "mp4"}, {"kind": "png", "stroke_style": "nope"}, {}, {"kind": 3}):
+        assert client.post("/api/export", headers=AUTH, json=body).status_code == 400, body
+    r = client.post(
+        "/api/export",
+        headers=AUTH,
+        content=b"{",
+    )
+    assert r.status_code == 415
+    r = client.post("/api/export", headers={**AUTH, "Content-Type": "application/json"},
+                    content=b"{")  # fmt: skip
+    assert r.status_code == 400
+
+
+def test_save_writes_the_sidecar_and_reopens(make_client, shot, seq, model, tmp_path):
+    from linestyle.usd import load_keyframes
+
+    client = make_client()
+    job = upload(client, 12, npr_drawing(client, 12), refine=False).json()["job"]
+    assert wait_job(client, job["id"])["state"] == "done"
+    r = client.post("/api/save", headers={**AUTH, "Origin": BASE})
+    assert r.status_code == 200
+    saved = r.json()
+    sidecar = Path(saved["sidecar"])
+    assert sidecar.parent == shot.parent and sidecar.is_file()
+    assert saved["keyframes"] == [12.0] and saved["unrefined"] == [12.0]
+    keys = load_keyframes(shot)
+    code = session_of(client).records[12.0].code
+    np.testing.assert_array_equal(keys.at(12), code)
+    drawing = Path(keys[12].drawing)
+    assert drawing.is_file() and drawing.parent == tmp_path / "out" / "keyframes"
+    # A new studio on the same shot starts from the sidecar's keyframes.
+    again = make_client()
+    keys = again.get("/api/keyframes", headers=AUTH).json()["keyframes"]
+    assert [(k["frame"], k["source"], k["stage"]) for k in keys] == [(12.0, "sidecar", "refined")]
+    assert again.get("/api/keyframes/12/drawing.png", headers=AUTH).status_code == 200
+    sidecar.unlink()
+
+
+def test_method_not_allowed_and_unknown_routes(client):
+    assert client.put("/api/shot", headers=AUTH).status_code == 405
+    r = client.get("/api/nothing", headers=AUTH)
+    assert r.status_code == 404 and "error" in r.json()
+
+
+def test_cli_studio_help_and_errors(tmp_path):
+    from click.testing import CliRunner
+    from linestyle.cli import main
+
+    r = CliRunner().invoke(main, ["studio", "--help"])
+    assert r.exit_code == 0 and "Examples:" in r.output and "--no-browser" in r.output
+    r = CliRunner().invoke(main, ["studio", str(tmp_path / "missing.usdc"), "--no-browser"])
+    assert r.exit_code == 2 and "error:" in r.output
