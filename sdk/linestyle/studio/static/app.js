@@ -1,0 +1,788 @@
+// linestyle studio: draw keyframes over a shading reference and watch the shot update
+// (Wang, Wang & Dorsey, supplementary Fig. 3). Plain ES modules, no build step.
+
+import { api, ApiError } from "./api.js";
+import { fitStack, Layer, Sheet } from "./canvas.js";
+import { Timeline } from "./timeline.js";
+
+const $ = (id) => document.getElementById(id);
+const POLL_WAIT = 10; // seconds a frame-status long poll may wait on the server
+const PREFETCH = 2; // drawings fetched at once in the background
+
+const state = {
+  shot: null,
+  width: 0,
+  height: 0,
+  times: [],
+  version: 0, // the newest frame version the page knows of
+  known: new Map(), // time -> { version, stage } (from the server)
+  drawings: new Map(), // time -> { version, stage, bitmap } (fetched)
+  inflight: new Map(), // time -> Promise
+  references: new Map(), // `${kind}:${time}` -> ImageBitmap
+  refInflight: new Map(),
+  drafts: new Map(), // time -> sheet state (unsaved drawings, one per frame)
+  sheetTime: null,
+  sheetDirty: false,
+  keyframes: [], // from the server: { frame, stage, ... }
+  edit: null, // the edit being measured: { jobId, frame, start, since, first, done }
+  jobs: [],
+  busyKeys: new Set(),
+};
+
+let timeline;
+let sheetHasInkCached = false; // sheet.isEmpty() scans pixels: remembered after every change
+let sheet;
+let reference;
+let generated;
+
+// -- messages ------------------------------------------------------------------------------------
+function status(text, error = false) {
+  const el = $("status");
+  el.textContent = text;
+  el.classList.toggle("error", error);
+}
+
+function message(text, error = false) {
+  const box = $("messages");
+  const div = document.createElement("div");
+  div.textContent = text;
+  if (error) div.className = "error";
+  box.prepend(div);
+  while (box.children.length > 6) box.lastChild.remove();
+}
+
+function failed(err, what) {
+  const text = err instanceof ApiError ? err.message : String(err && err.message ? err.message : err);
+  message(`${what}: ${text}`, true);
+  console.error(what, err);
+}
+
+function fmtFrame(t) {
+  return Number.isInteger(t) ? String(t) : t.toFixed(2);
+}
+
+function fmtSeconds(s) {
+  if (s === undefined || s === null) return "–";
+  return s < 1 ? `${Math.round(s * 1000)} ms` : `${s.toFixed(2)} s`;
+}
+
+// -- frames --------------------------------------------------------------------------------------
+function currentTime() {
+  return timeline.time;
+}
+
+function fetchDrawing(t) {
+  if (state.inflight.has(t)) return state.inflight.get(t);
+  const p = api
+    .drawing(t)
+    .then((d) => {
+      const have = state.drawings.get(t);
+      if (!have || d.version >= have.version) state.drawings.set(t, d);
+      const known = state.known.get(t);
+      if (!known || d.version > known.version) {
+        state.known.set(t, { version: d.version, stage: d.stage });
+      }
+      return state.drawings.get(t);
+    })
+    .finally(() => state.inflight.delete(t));
+  state.inflight.set(t, p);
+  return p;
+}
+
+function fresh(t) {
+  const have = state.drawings.get(t);
+  const known = state.known.get(t);
+  return have && (!known || have.version >= known.version);
+}
+
+function showGenerated(t) {
+  const d = state.drawings.get(t);
+  if (d && generated.key !== `${t}@${d.version}`) {
+    generated.show(d.bitmap, `${t}@${d.version}`);
+    generated.time = t;
+    generated.version = d.version;
+    generated.stage = d.stage;
+    noteShown(t, d.version);
+  }
+  updateBadge();
+}
+
+async function refreshGenerated(t) {
+  if (fresh(t)) {
+    showGenerated(t);
+    return;
+  }
+  showGenerated(t); // an older version meanwhile, if any
+  try {
+    await fetchDrawing(t);
+  } catch (err) {
+    failed(err, `frame ${fmtFrame(t)}`);
+    return;
+  }
+  if (currentTime() === t) showGenerated(t);
+}
+
+function referenceKind() {
+  return $("reference").value;
+}
+
+function fetchReference(kind, t) {
+  const key = `${kind}:${t}`;
+  if (state.references.has(key)) return Promise.resolve(state.references.get(key));
+  if (state.refInflight.has(key)) return state.refInflight.get(key);
+  const p = (kind === "shading" ? api.shading(t) : api.map(t, kind))
+    .then(({ bitmap }) => {
+      state.references.set(key, bitmap);
+      return bitmap;
+    })
+    .finally(() => state.refInflight.delete(key));
+  state.refInflight.set(key, p);
+  return p;
+}
+
+async function refreshReference(t) {
+  const kind = referenceKind();
+  const key = `${kind}:${t}`;
+  if (reference.key === key) return;
+  try {
+    const bitmap = await fetchReference(kind, t);
+    if (currentTime() === t && referenceKind() === kind) reference.show(bitmap, key);
+  } catch (err) {
+    failed(err, `reference ${kind} of frame ${fmtFrame(t)}`);
+  }
+}
+
+/** Background fetching: stale drawings nearest the playhead first, then references. */
+let prefetching = 0;
+function prefetch() {
+  while (prefetching < PREFETCH) {
+    const here = currentTime();
+    const order = state.times
+      .filter((t) => !fresh(t) && !state.inflight.has(t) && state.known.has(t))
+      .sort((a, b) => Math.abs(a - here) - Math.abs(b - here));
+    let job = null;
+    if (order.length) {
+      const t = order[0];
+      job = fetchDrawing(t).then(() => {
+        if (currentTime() === t) showGenerated(t);
+      });
+    } else {
+      const kind = referenceKind();
+      const t = state.times.find(
+        (s) => !state.references.has(`${kind}:${s}`) && !state.refInflight.has(`${kind}:${s}`),
+      );
+      if (t === undefined) return;
+      job = fetchReference(kind, t);
+    }
+    prefetching += 1;
+    job
+      .catch(() => {})
+      .finally(() => {
+        prefetching -= 1;
+        prefetch();
+      });
+  }
+}
+
+// -- the sheet (a drawing per frame) -------------------------------------------------------------
+function stashSheet() {
+  if (state.sheetTime === null) return;
+  if (state.sheetDirty) {
+    if (sheet.isEmpty() && !sheet.canUndo) state.drafts.delete(state.sheetTime);
+    else state.drafts.set(state.sheetTime, sheet.state());
+  }
+}
+
+function loadSheet(t) {
+  if (state.sheetTime === t) return;
+  stashSheet();
+  const draft = state.drafts.get(t);
+  sheet.reset(draft || null);
+  state.sheetTime = t;
+  state.sheetDirty = false;
+  updateEditing();
+}
+
+function sheetHasInk() {
+  return !sheet.isEmpty();
+}
+
+function updateEditing() {
+  const ink = sheetHasInkCached;
+  $("stack").classList.toggle("editing", ink && $("show-sheet").checked);
+  $("undo").disabled = !sheet.canUndo;
+  $("redo").disabled = !sheet.canRedo;
+  $("clear").disabled = !ink;
+  updateBadge();
+}
+
+function updateBadge() {
+  const t = currentTime();
+  const key = keyAt(t);
+  const badge = $("badge");
+  const parts = [];
+  const d = state.drawings.get(t);
+  if (key) parts.push(`keyframe ${fmtFrame(t)} · ${key.stage === "queued" ? "embedding" : key.stage}`);
+  else if (d && d.stage) parts.push(d.stage === "z0" ? "z0 preview" : d.stage);
+  if (sheetHasInkCached && state.sheetTime === t) parts.push("my drawing");
+  badge.textContent = parts.join(" · ");
+  badge.classList.toggle("key", Boolean(key));
+}
+
+// -- keyframes -----------------------------------------------------------------------------------
+function keyAt(t) {
+  return state.keyframes.find((k) => Math.abs(k.frame - t) < 1e-6) || null;
+}
+
+async function refreshKeyframes() {
+  try {
+    const { keyframes } = await api.keyframes();
+    state.keyframes = keyframes;
+  } catch (err) {
+    failed(err, "keyframes");
+    return;
+  }
+  renderKeyframes();
+}
+
+function renderKeyframes() {
+  const list = $("key-list");
+  list.replaceChildren();
+  const here = currentTime();
+  for (const k of state.keyframes) {
+    const li = document.createElement("li");
+    li.dataset.frame = String(k.frame);
+    if (Math.abs(k.frame - here) < 1e-6) li.classList.add("current");
+    const go = document.createElement("button");
+    go.className = "goto";
+    go.textContent = fmtFrame(k.frame);
+    go.title = `go to frame ${fmtFrame(k.frame)}`;
+    go.addEventListener("click", () => timeline.seek(timeline.indexOf(k.frame), "key"));
+    const stage = document.createElement("span");
+    stage.className = `stage ${k.stage}`;
+    const labels = { queued: "embedding…", z0: "z0 preview · refining", refined: "refined" };
+    let text = labels[k.stage] || k.stage;
+    if (k.stage === "refined" && k.report && k.report.final_loss !== undefined) {
+      text += ` · loss ${Number(k.report.final_loss).toFixed(3)}`;
+    }
+    stage.textContent = text;
+    const edit = document.createElement("button");
+    edit.textContent = Math.abs(k.frame - here) < 1e-6 && sheetHasInkCached ? "Replace" : "Edit";
+    edit.className = "key-edit";
+    edit.title = "Edit: put the keyframe's drawing on the sheet · Replace: embed the sheet instead";
+    edit.disabled = !k.has_drawing && edit.textContent === "Edit";
+    edit.addEventListener("click", () => {
+      if (edit.textContent === "Replace") submitKeyframe(k.frame);
+      else editKeyframe(k.frame);
+    });
+    const del = document.createElement("button");
+    del.textContent = "Delete";
+    del.className = "key-delete";
+    del.title = `delete the keyframe at frame ${fmtFrame(k.frame)}`;
+    del.addEventListener("click", () => deleteKeyframe(k.frame));
+    li.append(go, stage, edit, del);
+    list.append(li);
+  }
+  $("key-empty").hidden = state.keyframes.length > 0;
+  timeline.setKeyframes(state.keyframes.map((k) => k.frame));
+  $("add-key").textContent = keyAt(here) ? "Replace keyframe (K)" : "Add keyframe (K)";
+  updateBadge();
+}
+
+async function editKeyframe(t) {
+  timeline.seek(timeline.indexOf(t), "key");
+  try {
+    const { bitmap } = await api.keyDrawing(t);
+    loadSheet(t);
+    sheet.loadInk(bitmap);
+    message(`frame ${fmtFrame(t)}: the keyframe's drawing is on the sheet; edit it, then press K`);
+  } catch (err) {
+    failed(err, `keyframe ${fmtFrame(t)}`);
+  }
+}
+
+async function submitKeyframe(t = currentTime()) {
+  if (state.busyKeys.has(t)) return;
+  loadSheet(t);
+  if (!sheetHasInk()) {
+    // Nothing drawn: pin the frame as it looks now (its generated drawing).
+    await startFromFrame();
+    if (!sheetHasInk()) {
+      message(`frame ${fmtFrame(t)}: draw something first`, true);
+      return;
+    }
+  }
+  state.busyKeys.add(t);
+  const replace = Boolean(keyAt(t));
+  try {
+    const blob = await sheet.toBlob();
+    const start = performance.now();
+    const since = state.version;
+    const res = replace ? await api.replaceKeyframe(t, blob) : await api.addKeyframe(t, blob);
+    state.edit = { jobId: res.job.id, frame: t, start, since, first: null, job: res.job };
+    $("t-first").textContent = "…";
+    $("t-z0").textContent = "…";
+    $("t-refined").textContent = "…";
+    message(`frame ${fmtFrame(t)}: keyframe ${replace ? "replaced" : "added"}; embedding…`);
+    // The drawing now lives in the keyframe: clear the sheet to watch the shot update.
+    state.drafts.delete(t);
+    sheet.reset(null);
+    state.sheetDirty = false;
+    sheetHasInkCached = false;
+    updateEditing();
+    await refreshKeyframes();
+    watchJob(res.job.id);
+  } catch (err) {
+    failed(err, `keyframe at frame ${fmtFrame(t)}`);
+  } finally {
+    state.busyKeys.delete(t);
+  }
+}
+
+async function deleteKeyframe(t) {
+  try {
+    const res = await api.deleteKeyframe(t);
+    state.edit = {
+      jobId: res.job.id,
+      frame: t,
+      start: performance.now(),
+      since: state.version,
+      first: null,
+      job: res.job,
+    };
+    message(`frame ${fmtFrame(t)}: keyframe deleted`);
+    await refreshKeyframes();
+    watchJob(res.job.id);
+  } catch (err) {
+    failed(err, `delete keyframe ${fmtFrame(t)}`);
+  }
+}
+
+/** The first regenerated frame on screen after an edit: the edit-to-preview time. */
+function noteShown(t, version) {
+  const e = state.edit;
+  if (!e || e.first !== null || version <= e.since) return;
+  e.first = (performance.now() - e.start) / 1000;
+  $("t-first").textContent = fmtSeconds(e.first);
+  window.studio.lastPreviewSeconds = e.first;
+}
+
+// -- jobs ----------------------------------------------------------------------------------------
+const watched = new Set();
+async function watchJob(id, { onDone } = {}) {
+  if (watched.has(id)) return;
+  watched.add(id);
+  let lastPhase = null;
+  try {
+    for (;;) {
+      let job;
+      try {
+        job = await api.job(id);
+      } catch (err) {
+        failed(err, `job ${id}`);
+        return;
+      }
+      showJob(job);
+      if (job.phase !== lastPhase) {
+        lastPhase = job.phase;
+        if (job.kind !== "export" && job.kind !== "initial") refreshKeyframes();
+      }
+      if (["done", "cancelled", "failed"].includes(job.state)) {
+        if (job.state === "failed") message(`${job.kind}: ${job.error}`, true);
+        else if (job.state === "done" && job.kind !== "export" && job.kind !== "initial") {
+          const at = job.frame !== null && job.frame !== undefined ? ` frame ${fmtFrame(job.frame)}` : "";
+          message(`${job.kind}${at}: shot up to date (${(job.result || {}).frames || 0} frames drawn)`);
+        }
+        if (job.kind !== "export") refreshKeyframes();
+        if (onDone) onDone(job);
+        return;
+      }
+      await new Promise((r) => setTimeout(r, 200));
+    }
+  } finally {
+    watched.delete(id);
+  }
+}
+
+function showJob(job) {
+  $("job-bar").style.width = `${Math.round(job.progress * 100)}%`;
+  const what = job.frame !== null && job.frame !== undefined ? ` frame ${fmtFrame(job.frame)}` : "";
+  $("job-text").textContent =
+    `${job.kind}${what}: ${job.state === "running" ? job.phase : job.state}` +
+    (job.message ? ` — ${job.message}` : "");
+  const e = state.edit;
+  if (e && e.jobId === job.id) {
+    const tm = job.timings || {};
+    if (tm.first_frame !== undefined && e.first !== null) {
+      $("t-first").textContent = `${fmtSeconds(e.first)} · server ${fmtSeconds(tm.first_frame)}`;
+    }
+    if (tm.z0_done !== undefined) $("t-z0").textContent = fmtSeconds(tm.z0_done);
+    if (tm.refined_done !== undefined) $("t-refined").textContent = fmtSeconds(tm.refined_done);
+    if (job.state === "cancelled") $("t-refined").textContent = "superseded";
+    e.job = job;
+  }
+}
+
+// -- frame updates from the server (long polling) ------------------------------------------------
+function applyStatus(s) {
+  for (const f of s.frames) {
+    const have = state.known.get(f.frame);
+    if (!have || f.version >= have.version) {
+      state.known.set(f.frame, { version: f.version, stage: f.stage });
+    }
+  }
+  state.version = Math.max(state.version, s.version);
+  const quality = new Map();
+  for (const [t, k] of state.known) quality.set(t, k.stage === "pending" ? "none" : k.stage);
+  timeline.setQuality(quality);
+  const c = s.stages || {};
+  $("frame-stages").textContent =
+    `frames: ${c.refined || 0} refined · ${c.z0 || 0} z0 · ${c.pending || 0} pending`;
+  if (s.frames.some((f) => f.frame === currentTime())) refreshGenerated(currentTime());
+  for (const job of s.jobs || []) {
+    if (job.kind !== "export" && !watched.has(job.id)) watchJob(job.id);
+  }
+  if (!(s.jobs || []).length && !watched.size) {
+    $("job-bar").style.width = "0%";
+    $("job-text").textContent = "idle";
+  }
+  prefetch();
+}
+
+async function pollFrames() {
+  let failures = 0;
+  for (;;) {
+    try {
+      const s = await api.frameStatus(state.version, POLL_WAIT);
+      applyStatus(s);
+      failures = 0;
+    } catch (err) {
+      failures += 1;
+      if (failures === 1) failed(err, "frame updates");
+      status("lost the studio server; retrying…", true);
+      await new Promise((r) => setTimeout(r, Math.min(5000, 500 * failures)));
+      continue;
+    }
+    if (failures === 0) status(readyText());
+  }
+}
+
+function readyText() {
+  const s = state.shot;
+  return `${s.frames.length} frames · ${s.fps} fps · ${state.width}×${state.height}`;
+}
+
+// -- start from ... ------------------------------------------------------------------------------
+function nprLabel() {
+  return `sc${$("npr-sc").value}-rv${$("npr-rv").value}-ar${$("npr-ar").value}`;
+}
+
+async function startFromNPR() {
+  const t = currentTime();
+  try {
+    const { bitmap } = await api.npr(t, nprLabel());
+    loadSheet(t);
+    sheet.loadInk(bitmap);
+    message(`frame ${fmtFrame(t)}: NPR ${nprLabel()} on the sheet`);
+  } catch (err) {
+    failed(err, `NPR of frame ${fmtFrame(t)}`);
+  }
+}
+
+async function startFromFrame() {
+  const t = currentTime();
+  try {
+    const d = fresh(t) ? state.drawings.get(t) : await fetchDrawing(t);
+    loadSheet(t);
+    sheet.loadInk(d.bitmap);
+  } catch (err) {
+    failed(err, `frame ${fmtFrame(t)}`);
+  }
+}
+
+// -- export and save -----------------------------------------------------------------------------
+async function exportShot(kind) {
+  const style = $("stroke-style").value || null;
+  try {
+    const res = await api.exportShot(kind, style);
+    message(`export ${kind}${style ? ` (${style})` : ""} started`);
+    watchJob(res.job.id, {
+      onDone: async (job) => {
+        if (job.state !== "done") return;
+        const r = job.result || {};
+        const files = r.files || [];
+        message(`export ${kind}: ${files.length} file(s) in ${r.folder}`);
+        if (files.length === 1) {
+          try {
+            const { blob, name } = await api.jobFile(job.id, 0);
+            const a = document.createElement("a");
+            a.href = URL.createObjectURL(blob);
+            a.download = name;
+            document.body.append(a);
+            a.click();
+            a.remove();
+            setTimeout(() => URL.revokeObjectURL(a.href), 10000);
+          } catch (err) {
+            failed(err, `download ${kind}`);
+          }
+        }
+        window.studio.lastExport = job;
+      },
+    });
+  } catch (err) {
+    failed(err, `export ${kind}`);
+  }
+}
+
+async function save() {
+  try {
+    const r = await api.save();
+    let text = `saved ${r.keyframes.length} keyframe(s) to ${r.sidecar}`;
+    if (r.unrefined && r.unrefined.length) {
+      text += ` (not refined yet: ${r.unrefined.map(fmtFrame).join(", ")})`;
+    }
+    message(text);
+    window.studio.lastSave = r;
+  } catch (err) {
+    failed(err, "save");
+  }
+}
+
+// -- navigation ----------------------------------------------------------------------------------
+function onFrame(index, source) {
+  const t = state.times[index];
+  $("frame-no").textContent = fmtFrame(t);
+  loadSheet(t); // every frame has its own sheet (and undo history)
+  refreshGenerated(t);
+  refreshReference(t);
+  renderKeyframes();
+  prefetch();
+}
+
+function setTool(tool) {
+  sheet.tool = tool;
+  $("tool-pen").classList.toggle("active", tool === "pen");
+  $("tool-eraser").classList.toggle("active", tool === "eraser");
+  $("tool-pen").setAttribute("aria-pressed", String(tool === "pen"));
+  $("tool-eraser").setAttribute("aria-pressed", String(tool === "eraser"));
+  $("stack").classList.toggle("eraser", tool === "eraser");
+}
+
+function setWidth(w) {
+  const v = Math.min(6, Math.max(0.5, w));
+  sheet.lineWidth = v;
+  $("width").value = String(v);
+  $("width-out").textContent = v.toFixed(2).replace(/\.?0+$/, "") || "0";
+}
+
+function bindKeys() {
+  window.addEventListener("keydown", (ev) => {
+    const el = ev.target;
+    const typing =
+      el instanceof HTMLElement &&
+      (el.tagName === "SELECT" ||
+        el.isContentEditable ||
+        (el.tagName === "INPUT" && !["range", "checkbox"].includes(el.type)));
+    if (typing) return;
+    const ctrl = ev.ctrlKey || ev.metaKey;
+    const key = ev.key;
+    if (ctrl && (key === "z" || key === "Z")) {
+      ev.preventDefault();
+      if (ev.shiftKey) sheet.redo();
+      else if (!sheet.undo()) message("nothing to undo on this frame's sheet");
+      return;
+    }
+    if (ctrl && (key === "y" || key === "Y")) {
+      ev.preventDefault();
+      sheet.redo();
+      return;
+    }
+    if (ctrl || ev.altKey) return;
+    switch (key) {
+      case " ":
+        ev.preventDefault();
+        timeline.toggle();
+        break;
+      case "ArrowRight":
+        ev.preventDefault();
+        timeline.pause();
+        if (ev.shiftKey) timeline.jumpKey(1);
+        else timeline.step(1);
+        break;
+      case "ArrowLeft":
+        ev.preventDefault();
+        timeline.pause();
+        if (ev.shiftKey) timeline.jumpKey(-1);
+        else timeline.step(-1);
+        break;
+      case "Home":
+        ev.preventDefault();
+        timeline.seek(0);
+        break;
+      case "End":
+        ev.preventDefault();
+        timeline.seek(state.times.length - 1);
+        break;
+      case "k":
+      case "K":
+        ev.preventDefault();
+        timeline.pause();
+        submitKeyframe();
+        break;
+      case "b":
+      case "B":
+        setTool("pen");
+        break;
+      case "e":
+      case "E":
+        setTool("eraser");
+        break;
+      case "[":
+        setWidth(sheet.lineWidth - 0.25);
+        break;
+      case "]":
+        setWidth(sheet.lineWidth + 0.25);
+        break;
+      default:
+    }
+  });
+}
+
+function bindControls() {
+  $("play").addEventListener("click", () => timeline.toggle());
+  $("tool-pen").addEventListener("click", () => setTool("pen"));
+  $("tool-eraser").addEventListener("click", () => setTool("eraser"));
+  $("width").addEventListener("input", (ev) => setWidth(Number(ev.target.value)));
+  $("undo").addEventListener("click", () => sheet.undo());
+  $("redo").addEventListener("click", () => sheet.redo());
+  $("clear").addEventListener("click", () => sheet.clear());
+  $("from-npr").addEventListener("click", startFromNPR);
+  $("from-frame").addEventListener("click", startFromFrame);
+  $("add-key").addEventListener("click", () => submitKeyframe());
+  $("save").addEventListener("click", save);
+  for (const kind of ["png", "gif", "svg"]) {
+    $(`export-${kind}`).addEventListener("click", () => exportShot(kind));
+  }
+  const opacity = () => {
+    const v = Number($("ref-opacity").value);
+    $("ref-out").textContent = String(v);
+    $("layer-reference").style.opacity = String(v / 100);
+  };
+  $("ref-opacity").addEventListener("input", opacity);
+  opacity();
+  $("reference").addEventListener("change", () => {
+    reference.key = null;
+    refreshReference(currentTime());
+    prefetch();
+  });
+  $("show-generated").addEventListener("change", (ev) => {
+    $("layer-generated").hidden = !ev.target.checked;
+  });
+  $("show-sheet").addEventListener("change", (ev) => {
+    $("layer-sheet").style.visibility = ev.target.checked ? "visible" : "hidden";
+    updateEditing();
+  });
+  // Sliders and buttons give the keyboard back to the shortcuts once used.
+  for (const el of document.querySelectorAll("input[type=range], button, input[type=checkbox]")) {
+    el.addEventListener("pointerup", () => setTimeout(() => el.blur(), 0));
+  }
+  $("layer-sheet").addEventListener("pointerdown", (ev) => {
+    const hint = $("pressure-hint");
+    if (ev.pointerType === "pen" || ev.pointerType === "touch") {
+      hint.textContent = `pressure: ${ev.pointerType} ${ev.pressure.toFixed(2)}`;
+    } else {
+      hint.textContent = "pressure: mouse (constant width)";
+    }
+  });
+}
+
+// -- start ---------------------------------------------------------------------------------------
+async function main() {
+  window.studio = { ready: false, state };
+  if (!api.hasToken()) {
+    status("no token in the URL: open the address `linestyle studio` printed", true);
+    return;
+  }
+  let shot;
+  try {
+    shot = await api.shot();
+  } catch (err) {
+    status(`cannot reach the studio: ${err.message}`, true);
+    return;
+  }
+  state.shot = shot;
+  [state.width, state.height] = shot.resolution;
+  state.times = shot.frames;
+  state.keyframes = shot.keyframes || [];
+  $("shot-name").textContent = `${shot.shot} · ${shot.model.name}`;
+  $("shot-name").title = `model ${shot.model.name} (${shot.model.config || "?"}, z ${shot.model.z_dim})`;
+  $("fps").textContent = String(shot.fps);
+  $("frame-of").textContent = ` / ${fmtFrame(shot.last)}`;
+  document.title = `${shot.shot} — linestyle studio`;
+
+  for (const fam of ["sc", "rv", "ar"]) {
+    const sel = $(`npr-${fam}`);
+    for (let i = 0; i < 4; i += 1) sel.append(new Option(String(i), String(i)));
+  }
+  const m = /^sc(\d)-rv(\d)-ar(\d)$/.exec((shot.npr_label && shot.npr_label.default) || "");
+  [$("npr-sc").value, $("npr-rv").value, $("npr-ar").value] = m ? m.slice(1) : ["1", "1", "0"];
+
+  const styles = shot.stroke_styles || [];
+  if (styles.length) {
+    for (const s of styles) $("stroke-style").append(new Option(s, s));
+    $("stroke-style-box").hidden = false;
+  }
+  const channels = new Set(shot.channels || []);
+  for (const opt of $("reference").options) {
+    if (opt.value !== "shading" && channels.size && !channels.has(opt.value)) opt.disabled = true;
+  }
+
+  // Draw at a multiple of the model's resolution so strokes look smooth when scaled up; the
+  // keyframe is uploaded at the model's resolution.
+  const scale = Math.max(1, Math.ceil(512 / Math.max(state.width, state.height)));
+  reference = new Layer($("layer-reference"), state.width, state.height);
+  generated = new Layer($("layer-generated"), state.width, state.height);
+  sheet = new Sheet($("layer-sheet"), state.width, state.height, scale);
+  sheet.onchange = (kind) => {
+    if (kind !== "reset") state.sheetDirty = true;
+    sheetHasInkCached = sheetHasInk();
+    updateEditing();
+    if (kind !== "reset") renderKeyframes();
+  };
+  fitStack($("stack"), $("stage-box"), state.width, state.height);
+
+  timeline = new Timeline($("timeline"), state.times, shot.fps);
+  timeline.onchange = onFrame;
+  timeline.onplay = (playing) => {
+    $("play").textContent = playing ? "❚❚" : "▶";
+    $("play").classList.toggle("playing", playing);
+    $("play").setAttribute("aria-label", playing ? "pause" : "play");
+  };
+
+  bindControls();
+  bindKeys();
+  setTool("pen");
+  setWidth(1);
+
+  Object.assign(window.studio, {
+    timeline,
+    sheet,
+    generated,
+    reference,
+    currentTime,
+    shown: () => ({
+      time: generated.time,
+      version: generated.version,
+      stage: generated.stage,
+      checksum: generated.checksum(),
+    }),
+  });
+
+  onFrame(0, "start");
+  renderKeyframes();
+  status(readyText());
+  window.studio.ready = true;
+  pollFrames();
+}
+
+main();

@@ -1,0 +1,301 @@
+"""The studio's page end to end, in headless Chromium (Debian's ``chromium``) driven by Playwright.
+
+The studio is served by uvicorn on 127.0.0.1 (a free port) for a copy of the bundled Spot turntable
+with the small trained test bundle; the test draws a stroke with the mouse, adds a keyframe with K,
+waits for the progressive regeneration, plays, saves the keyframe to the sidecar and deletes it.
+
+Playwright's own browsers are never downloaded (that cannot work here): CI installs Chromium with
+``apt-get install -y chromium``. Without ``/usr/bin/chromium`` the test is skipped.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import threading
+import time
+from pathlib import Path
+from urllib.parse import urlsplit
+
+import pytest
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-sync",
+]
+ROOT = Path(__file__).resolve().parents[2]
+# Set LINESTYLE_DOCS_SCREENSHOT=1 to refresh the README's screenshot (docs/images/studio.png).
+DOCS_SCREENSHOT = ROOT / "docs" / "images" / "studio.png"
+
+pytestmark = pytest.mark.skipif(
+    not CHROMIUM.exists(),
+    reason="needs Debian's chromium at /usr/bin/chromium (apt-get install -y chromium)",
+)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def studio(tmp_path, shots, test_data):
+    """A running studio on a copy of the Spot turntable: (url, shot path, app)."""
+    pytest.importorskip("uvicorn")
+    import uvicorn
+    from linestyle.studio.app import create_app
+
+    shot = tmp_path / "spot_turntable.usdc"
+    shutil.copy(shots / "spot_turntable.usdc", shot)
+    port = _free_port()
+    app = create_app(
+        str(shot),
+        str(test_data / "tiny_model"),
+        tmp_path / "studio-out",
+        port=port,
+        embed_budget=1.0,
+        embed_steps=30,
+    )
+    server = uvicorn.Server(
+        uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", access_log=False)
+    )
+    thread = threading.Thread(target=server.run, name="studio-test-server", daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 20
+    while not server.started:
+        assert thread.is_alive(), "the studio server stopped during start-up"
+        assert time.monotonic() < deadline, "the studio server did not start within 20 s"
+        time.sleep(0.05)
+    try:
+        yield f"http://127.0.0.1:{port}/?token={app.state.token}", shot, app
+    finally:
+        server.should_exit = True
+        thread.join(10)
+
+
+@pytest.fixture
+def browser(tmp_path):
+    sync_api = pytest.importorskip("playwright.sync_api")
+    with sync_api.sync_playwright() as p:
+        context = p.chromium.launch_persistent_context(
+            str(tmp_path / "chromium-profile"),
+            executable_path=str(CHROMIUM),
+            headless=True,
+            args=CHROMIUM_ARGS,
+            viewport={"width": 1280, "height": 800},
+            accept_downloads=False,
+        )
+        try:
+            yield context
+        finally:
+            context.close()
+
+
+def wait_for(page, js: str, arg=None, timeout: float = 20.0, what: str | None = None):
+    """Poll the function ``js(arg)`` in the page until it returns something truthy (the page's
+    CSP forbids Playwright's wait_for_function, which compiles its predicate with eval)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = page.evaluate(js, arg)
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            state = page.evaluate(
+                "() => ({status: document.getElementById('status').textContent,"
+                " messages: document.getElementById('messages').innerText,"
+                " job: document.getElementById('job-text').textContent})"
+            )
+            raise AssertionError(f"timed out waiting for {what or js}; page: {state}")
+        time.sleep(0.05)
+
+
+def test_studio_draw_keyframe_play_save_delete(studio, browser, tmp_path):
+    from linestyle.usd import load_keyframes
+
+    url, shot, app = studio
+    token = app.state.token
+    page = browser.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda exc: errors.append(f"pageerror: {exc}"))
+    page.on("console", lambda m: errors.append(f"console: {m.text}") if m.type == "error" else None)
+    requests = []
+    page.on("request", lambda r: requests.append(r))
+
+    page.goto(url)
+    wait_for(page, "() => window.studio && window.studio.ready", what="the page to start")
+    # The initial job draws every frame; frame 0's drawing and its shading reference are shown.
+    wait_for(page, "() => window.studio.shown().version > 0", what="frame 0's drawing")
+    wait_for(page, "() => window.studio.reference.key === 'shading:0'", what="the reference")
+    first = page.evaluate("() => window.studio.shown()")
+    assert first["time"] == 0
+    assert page.locator("#frame-no").inner_text() == "0"
+    assert page.locator("#fps").inner_text() == "24"
+
+    # Reference opacity slider drives the reference layer.
+    page.locator("#ref-opacity").fill("35")
+    opacity = page.evaluate(
+        "() => getComputedStyle(document.getElementById('layer-reference')).opacity"
+    )
+    assert float(opacity) == pytest.approx(0.35)
+
+    # Geometry-map preview toggle: the reference switches to the depth map and back.
+    page.select_option("#reference", "depth")
+    wait_for(page, "() => window.studio.reference.key === 'depth:0'", what="the depth preview")
+    page.select_option("#reference", "shading")
+    wait_for(page, "() => window.studio.reference.key === 'shading:0'", what="shading again")
+
+    # Draw a stroke with the mouse: a loop around the cow.
+    box = page.locator("#layer-sheet").bounding_box()
+    cx, cy = box["x"] + box["width"] * 0.5, box["y"] + box["height"] * 0.55
+    rx, ry = box["width"] * 0.28, box["height"] * 0.25
+    import math
+
+    page.mouse.move(cx + rx, cy)
+    page.mouse.down()
+    for i in range(1, 41):
+        a = 2 * math.pi * i / 40
+        page.mouse.move(cx + rx * math.cos(a), cy + ry * math.sin(a) * (1 + 0.15 * math.sin(3 * a)))
+    page.mouse.up()
+    assert page.evaluate("() => window.studio.sheet.strokes") == 1
+    assert page.evaluate("() => !window.studio.sheet.isEmpty()")
+    # Ctrl+Z / Ctrl+Shift+Z undo and redo the stroke.
+    page.keyboard.press("Control+z")
+    assert page.evaluate("() => window.studio.sheet.isEmpty()")
+    page.keyboard.press("Control+Shift+z")
+    assert page.evaluate("() => !window.studio.sheet.isEmpty()")
+    page.screenshot(path=str(tmp_path / "studio-drawing.png"))
+
+    # K adds the sheet as a keyframe at frame 0; the shot regenerates progressively.
+    page.keyboard.press("k")
+    wait_for(page, "() => document.querySelectorAll('#key-list li').length === 1", what="the key")
+    wait_for(
+        page,
+        "() => window.studio.lastPreviewSeconds !== undefined",
+        what="the first regenerated frame on screen",
+    )
+    preview = page.evaluate("() => window.studio.lastPreviewSeconds")
+    assert 0 < preview < 20
+    assert page.locator("#t-first").inner_text() not in ("–", "…")
+    wait_for(
+        page,
+        "() => document.querySelector('#key-list li .stage').classList.contains('refined')",
+        timeout=30,
+        what="the keyframe to be refined",
+    )
+    wait_for(page, "() => /0 z0 · 0 pending/.test(document.getElementById('frame-stages').textContent)",
+             what="every frame refined")  # fmt: skip
+    after = wait_for(
+        page,
+        "(v) => { const s = window.studio.shown(); return s.version > v && s.stage === 'refined' && s; }",
+        first["version"],
+        what="frame 0 redrawn with the refined code",
+    )
+    assert after["time"] == 0
+    wait_for(page, "() => /\\d/.test(document.getElementById('t-refined').textContent)",
+             what="the refined time")  # fmt: skip
+    assert page.locator("#t-z0").inner_text() not in ("–", "…")
+    assert page.evaluate("() => window.studio.timeline.keyframes.has(0)")
+    assert "keyframe" in page.locator("#badge").inner_text()
+    page.screenshot(path=str(tmp_path / "studio-keyframe.png"))
+
+    # Edit the keyframe (its drawing comes back on the sheet), add a stroke, replace it with K.
+    page.locator("#key-list li .key-edit").click()
+    wait_for(page, "() => !window.studio.sheet.isEmpty()", what="the keyframe's drawing")
+    assert page.locator("#key-list li .key-edit").inner_text() == "Replace"
+    page.mouse.move(cx - rx * 0.5, cy - ry * 0.2)
+    page.mouse.down()
+    page.mouse.move(cx, cy + ry * 0.3, steps=8)
+    page.mouse.move(cx + rx * 0.5, cy - ry * 0.2, steps=8)
+    page.mouse.up()
+    page.keyboard.press("k")
+    wait_for(
+        page,
+        "() => { const k = window.studio.state.keyframes[0];"
+        " return k && k.revision === 1 && k.stage === 'refined'; }",
+        timeout=30,
+        what="the replaced keyframe to be refined",
+    )
+
+    # Play (space) at the shot's fps, pause (space): the shown frame changed.
+    page.keyboard.press(" ")
+    assert page.evaluate("() => window.studio.timeline.playing")
+    wait_for(page, "() => window.studio.currentTime() >= 6", what="playback to advance")
+    page.keyboard.press(" ")
+    assert not page.evaluate("() => window.studio.timeline.playing")
+    t = page.evaluate("() => window.studio.currentTime()")
+    assert t > 0
+    assert page.locator("#frame-no").inner_text() == str(int(t))
+    shown = wait_for(
+        page,
+        "(t) => { const s = window.studio.shown(); return s.time === t && s; }",
+        t,
+        what="the paused frame's drawing",
+    )
+    assert shown["checksum"] != after["checksum"]
+    # Arrow keys step one frame.
+    page.keyboard.press("ArrowRight")
+    assert page.evaluate("() => window.studio.currentTime()") == t + 1
+    page.keyboard.press("ArrowLeft")
+    page.screenshot(path=str(tmp_path / "studio-playback.png"))
+
+    # Start from the current frame's drawing, clear it, start from an NPR mix (paper Fig. 3).
+    page.locator("#from-frame").click()
+    wait_for(page, "() => !window.studio.sheet.isEmpty()", what="the frame on the sheet")
+    page.locator("#clear").click()
+    assert page.evaluate("() => window.studio.sheet.isEmpty()")
+    page.locator("#ref-opacity").fill("70")
+    page.select_option("#npr-sc", "0")
+    page.locator("#from-npr").click()
+    wait_for(page, "() => !window.studio.sheet.isEmpty()", what="the NPR drawing on the sheet")
+    assert "my drawing" in page.locator("#badge").inner_text()
+    page.screenshot(path=str(tmp_path / "studio-npr.png"))
+    page.locator("#clear").click()
+
+    # Export a GIF: the job writes it to the studio's output folder.
+    page.locator("#export-gif").click()
+    job = wait_for(
+        page,
+        "() => window.studio.lastExport && window.studio.lastExport.state === 'done'"
+        " && window.studio.lastExport",
+        what="the GIF export",
+    )
+    gif = Path(job["result"]["folder"]) / job["result"]["files"][0]
+    assert gif.suffix == ".gif" and gif.stat().st_size > 0
+
+    # Save to shot: the keyframe is in the sidecar (beside the copied shot, never examples/).
+    page.locator("#save").click()
+    saved = wait_for(page, "() => window.studio.lastSave", what="the save")
+    assert Path(saved["sidecar"]).parent == shot.parent
+    keys = load_keyframes(shot)
+    assert keys is not None and keys.times == [0.0]
+
+    # Delete it from the keyframes panel; save again: the sidecar has no keyframes left.
+    page.locator("#key-list li .key-delete").click()
+    wait_for(page, "() => document.querySelectorAll('#key-list li').length === 0", what="delete")
+    wait_for(page, "() => !window.studio.timeline.keyframes.size", what="the marker to go")
+    page.evaluate("() => { window.studio.lastSave = null; }")
+    page.locator("#save").click()
+    wait_for(page, "() => window.studio.lastSave", what="the second save")
+    assert len(load_keyframes(shot)) == 0
+
+    page.screenshot(path=str(tmp_path / "studio.png"))
+    if os.environ.get("LINESTYLE_DOCS_SCREENSHOT"):
+        shutil.copy(tmp_path / "studio-npr.png", DOCS_SCREENSHOT)
+
+    # The token travels only in the page URL and the X-LineStyle-Token header.
+    origin = "{0.scheme}://{0.netloc}".format(urlsplit(url))
+    for req in requests:
+        assert req.url.startswith(origin) or req.url.startswith("data:"), req.url
+        if "/api/" in req.url:
+            assert "token" not in req.url, req.url
+            assert req.headers.get("x-linestyle-token") == token, req.url
+    assert not errors, errors
