@@ -175,6 +175,41 @@ def _share_weights(models: dict[str, Any], weights_path: Path) -> dict[str, int]
     return {"initialiser_bytes": total, "deduplicated_bytes": shared}
 
 
+def _loss_only(grad_model):
+    """``embed_loss``: the gradient graph cut down to the nodes its ``loss`` output needs.
+
+    The loss part of ``grad_and_value`` is the forward loss itself, so this equals exporting the
+    pass-1 graph, without a second dynamo export (and its weights are the same tensors).
+    """
+    import onnx
+
+    model = onnx.ModelProto()
+    model.CopyFrom(grad_model)
+    graph = model.graph
+    keep_outputs = [o for o in graph.output if o.name == "loss"]
+    del graph.output[:]
+    graph.output.extend(keep_outputs)
+    needed = {"loss"}
+    kept = []
+    for node in reversed(list(graph.node)):
+        if any(o in needed for o in node.output):
+            kept.append(node)
+            needed.update(i for i in node.input if i)
+            for attr in node.attribute:  # subgraphs (If/Loop) read outer names too
+                for sub in list(attr.g.node if attr.HasField("g") else []):
+                    needed.update(i for i in sub.input if i)
+    del graph.node[:]
+    graph.node.extend(reversed(kept))
+    inits = [t for t in graph.initializer if t.name in needed]
+    del graph.initializer[:]
+    graph.initializer.extend(inits)
+    infos = [v for v in graph.value_info if v.name in needed]
+    del graph.value_info[:]
+    graph.value_info.extend(infos)
+    onnx.checker.check_model(model)
+    return model
+
+
 # ---------------------------------------------------------------------------------------------
 # provenance
 # ---------------------------------------------------------------------------------------------
@@ -270,6 +305,8 @@ def export_bundle(
         for name, spec in specs.items():
             t0 = time.perf_counter()
             path = work / GRAPH_FILES[name]
+            if name == "embed_loss" and "embed_grad" in specs:
+                continue  # cut out of the gradient graph below: one export fewer
             graphs.export_onnx(
                 spec.module,
                 spec.args,
@@ -281,6 +318,9 @@ def export_bundle(
             )
             models[name] = onnx.load(str(path), load_external_data=True)
             log.info("exported %s in %.1f s", GRAPH_FILES[name], time.perf_counter() - t0)
+        if "embed_loss" in specs and "embed_grad" in models:
+            models["embed_loss"] = _loss_only(models["embed_grad"])
+            models = {n: models[n] for n in specs}  # manifest order
         sharing = _share_weights(models, work / WEIGHTS_FILE)
         for name, model in models.items():
             onnx.save(model, str(work / GRAPH_FILES[name]))
