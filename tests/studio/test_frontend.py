@@ -100,6 +100,25 @@ def browser(tmp_path):
             context.close()
 
 
+# A horizontal pen stroke with the given pressure; returns the sheet's count of inked pixels.
+PEN_STROKE = """(pressure) => {
+  const el = document.getElementById("layer-sheet");
+  const r = el.getBoundingClientRect();
+  const y = r.top + r.height * 0.15;
+  const send = (type, u) => el.dispatchEvent(new PointerEvent(type, {
+    pointerId: 7, pointerType: "pen", isPrimary: true, pressure, button: 0, buttons: 1,
+    clientX: r.left + r.width * u, clientY: y, bubbles: true, cancelable: true,
+  }));
+  send("pointerdown", 0.2);
+  for (let i = 1; i <= 30; i += 1) send("pointermove", 0.2 + 0.02 * i);
+  send("pointerup", 0.8);
+  const d = el.getContext("2d").getImageData(0, 0, el.width, el.height).data;
+  let n = 0;
+  for (let i = 3; i < d.length; i += 4) if (d[i] > 128) n += 1;
+  return n;
+}"""
+
+
 def wait_for(page, js: str, arg=None, timeout: float = 20.0, what: str | None = None):
     """Poll the function ``js(arg)`` in the page until it returns something truthy (the page's
     CSP forbids Playwright's wait_for_function, which compiles its predicate with eval)."""
@@ -246,6 +265,30 @@ def test_studio_draw_keyframe_play_save_delete(studio, browser, tmp_path):
     assert page.evaluate("() => window.studio.currentTime()") == t + 1
     page.keyboard.press("ArrowLeft")
     page.screenshot(path=str(tmp_path / "studio-playback.png"))
+
+    # Scrub: a click three quarters along the timeline shows a frame near 35 of 0..47.
+    tl = page.locator("#timeline").bounding_box()
+    page.mouse.click(tl["x"] + 10 + (tl["width"] - 20) * 0.75, tl["y"] + tl["height"] / 2)
+    scrubbed = page.evaluate("() => window.studio.currentTime()")
+    assert 33 <= scrubbed <= 37
+    assert page.locator("#frame-no").inner_text() == str(int(scrubbed))
+    wait_for(page, "(t) => window.studio.shown().time === t", scrubbed, what="the scrubbed frame")
+
+    # Pen pressure thins the line (synthetic pen events: Playwright's mouse has no pressure).
+    ink = page.evaluate(PEN_STROKE, 1.0)
+    page.locator("#clear").click()
+    light = page.evaluate(PEN_STROKE, 0.2)
+    assert 0 < light < 0.7 * ink
+    assert "pen 0.20" in page.locator("#pressure-hint").inner_text()
+    page.locator("#clear").click()
+    page.keyboard.press("Home")
+    assert page.evaluate("() => window.studio.currentTime()") == 0
+    page.keyboard.press("End")
+    assert page.evaluate("() => window.studio.currentTime()") == 47
+    page.keyboard.press("Shift+ArrowLeft")  # to the previous keyframe
+    assert page.evaluate("() => window.studio.currentTime()") == 0
+    for _ in range(9):
+        page.keyboard.press("ArrowRight")
 
     # Start from the current frame's drawing, clear it, start from an NPR mix (paper Fig. 3).
     page.locator("#from-frame").click()

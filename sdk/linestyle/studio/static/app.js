@@ -27,6 +27,7 @@ const state = {
   edit: null, // the edit being measured: { jobId, frame, start, since, first, done }
   jobs: [],
   busyKeys: new Set(),
+  keyJobs: new Map(), // keyframe time -> its running embedding job (progress in the panel)
 };
 
 let timeline;
@@ -260,12 +261,7 @@ function renderKeyframes() {
     go.addEventListener("click", () => timeline.seek(timeline.indexOf(k.frame), "key"));
     const stage = document.createElement("span");
     stage.className = `stage ${k.stage}`;
-    const labels = { queued: "embedding…", z0: "z0 preview · refining", refined: "refined" };
-    let text = labels[k.stage] || k.stage;
-    if (k.stage === "refined" && k.report && k.report.final_loss !== undefined) {
-      text += ` · loss ${Number(k.report.final_loss).toFixed(3)}`;
-    }
-    stage.textContent = text;
+    stage.textContent = keyStageText(k);
     const edit = document.createElement("button");
     edit.textContent = Math.abs(k.frame - here) < 1e-6 && sheetHasInkCached ? "Replace" : "Edit";
     edit.className = "key-edit";
@@ -287,6 +283,17 @@ function renderKeyframes() {
   timeline.setKeyframes(state.keyframes.map((k) => k.frame));
   $("add-key").textContent = keyAt(here) ? "Replace keyframe (K)" : "Add keyframe (K)";
   updateBadge();
+}
+
+function keyStageText(k) {
+  const labels = { queued: "embedding…", z0: "z0 preview · refining", refined: "refined" };
+  let text = labels[k.stage] || k.stage;
+  const job = state.keyJobs.get(k.frame);
+  if (job && k.stage !== "refined") text += ` ${Math.round(job.progress * 100)}%`;
+  if (k.stage === "refined" && k.report && k.report.final_loss !== undefined) {
+    text += ` · loss ${Number(k.report.final_loss).toFixed(3)}`;
+  }
+  return text;
 }
 
 async function editKeyframe(t) {
@@ -406,6 +413,13 @@ async function watchJob(id, { onDone } = {}) {
 
 function showJob(job) {
   $("job-bar").style.width = `${Math.round(job.progress * 100)}%`;
+  if (["add", "replace", "refine"].includes(job.kind) && job.frame !== null) {
+    if (["done", "cancelled", "failed"].includes(job.state)) state.keyJobs.delete(job.frame);
+    else state.keyJobs.set(job.frame, job);
+    const k = keyAt(job.frame);
+    const li = [...$("key-list").children].find((el) => Number(el.dataset.frame) === job.frame);
+    if (k && li) li.querySelector(".stage").textContent = keyStageText(k);
+  }
   const what = job.frame !== null && job.frame !== undefined ? ` frame ${fmtFrame(job.frame)}` : "";
   $("job-text").textContent =
     `${job.kind}${what}: ${job.state === "running" ? job.phase : job.state}` +

@@ -246,7 +246,11 @@ export class Sheet {
     el.addEventListener("pointerdown", (ev) => {
       if (!this.enabled || (ev.pointerType === "mouse" && ev.button !== 0)) return;
       ev.preventDefault();
-      el.setPointerCapture(ev.pointerId);
+      try {
+        el.setPointerCapture(ev.pointerId);
+      } catch {
+        // a pointer the browser does not track (synthetic events): draw without capture
+      }
       this.begin(this._toSheet(ev));
     });
     el.addEventListener("pointermove", (ev) => {
