@@ -97,7 +97,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--config", default="lite")
     ap.add_argument("--minutes", type=float, default=15.0)
     ap.add_argument("--eval-every", type=float, default=30.0, help="seconds between evaluations")
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--threads", type=int, default=2, help="torch threads")
+    ap.add_argument(
+        "--cores",
+        type=int,
+        default=None,
+        help="cores the budget is for (default: --threads); CPU budget = minutes*60*cores. On an "
+        "oversubscribed machine one thread wastes less than two: --threads 1 --cores 2",
+    )
     ap.add_argument(
         "--wall",
         action="store_true",
@@ -128,11 +135,11 @@ def main(argv: list[str] | None = None) -> int:
     history, nets = train_synthetic(
         cfg,
         task,
-        args.minutes * 60.0 * (1 if args.wall else 4),
+        args.minutes * 60.0 * (1 if args.wall else 8),
         eval_every=args.eval_every,
         seed=args.seed,
         log=log,
-        cpu_seconds=None if args.wall else args.minutes * 60.0 * args.threads,
+        cpu_seconds=None if args.wall else args.minutes * 60.0 * (args.cores or args.threads),
     )
     keys = sorted({k for r in history for k in r}, key=lambda k: (k not in ("step", "seconds"), k))
     with open(args.out / "history.csv", "w", newline="") as f:
@@ -145,6 +152,8 @@ def main(argv: list[str] | None = None) -> int:
         "config": cfg.to_dict(),
         "vgg": vgg_status(),
         "threads": args.threads,
+        "budget_cores": args.cores or args.threads,
+        "budget_minutes": args.minutes,
         "steps": final["step"],
         "train_seconds": final["seconds"],
         "train_cpu_seconds": final["cpu_seconds"],

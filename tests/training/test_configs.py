@@ -22,6 +22,8 @@ def test_presets_exist_and_differ():
     assert vanilla.generator_input == "const" and vanilla.mapping_layers == 8
     assert vanilla.geometry_skips == "none"
     assert lite.lr == 0.002 and lite.betas == (0.0, 0.99)
+    assert paper.stylenet_arch == "paper" and paper.intrinsic == "paper"
+    assert lite.stylenet_arch == "ink-pooled" and lite.intrinsic == "relative"
 
 
 def test_pyramid_kernels_scale_with_resolution():

@@ -31,6 +31,7 @@ from linestyle_training.losses import (
     perceptual_loss,
     r1_penalty,
     reconstruction_loss,
+    relative_intrinsic_loss,
     sparsity_loss,
     strokeness_loss,
 )
@@ -155,6 +156,24 @@ def test_reconstruction_values():
     cfg = get_config("paper", ["resolution=32"])
     assert float(reconstruction_loss(torch.full_like(target, 20.0), target, cfg)) == pytest.approx(
         1.0 - float(target.mean()), rel=1e-4
+    )
+
+
+def test_relative_intrinsic_is_not_met_by_collapse():
+    z = torch.randn(6, 16)
+    same = z[:1].repeat(6, 1)
+    # one code for everything: paper's eq. 7 is zero, the relative form is not lowered
+    assert float(intrinsic_loss(same[:3], same[3:])) == 0.0
+    assert float(relative_intrinsic_loss(same[:3], same[3:], same)) == 0.0  # 0/eps guarded
+    styles = torch.cat([z[:1].repeat(3, 1), z[1:2].repeat(3, 1)])
+    noisy = styles + 0.3 * torch.randn(6, 16)
+    # codes that keep the label score lower than codes that ignore it
+    assert float(relative_intrinsic_loss(noisy[:2], noisy[1:3], noisy)) < float(
+        relative_intrinsic_loss(z[:2], z[2:4], z)
+    )
+    scaled = relative_intrinsic_loss(3 * noisy[:2], 3 * noisy[1:3], 3 * noisy)
+    assert float(scaled) == pytest.approx(
+        float(relative_intrinsic_loss(noisy[:2], noisy[1:3], noisy))
     )
 
 
@@ -289,7 +308,6 @@ def test_discriminator_losses_and_lazy_r1(tiny, vgg):
 def test_torch_blur_matches_numpy_rule():
     import numpy as np
     from linestyle.gaussian import gaussian_blur
-
     from linestyle_training.gaussian import GaussianBlur2d, gaussian_blur2d
 
     x = torch.rand(2, 1, 40, 40)

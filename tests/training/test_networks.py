@@ -84,6 +84,7 @@ def test_paper_geonet_widths_and_output():
         ["geometry_skips=none"],
         ["geonet_norm=batch", "stylenet_norm=none"],
         ["d_condition=false", "d_mbstd_group=0"],
+        ["stylenet_arch=paper"],
     ],
 )
 def test_variants_run(overrides):
@@ -251,3 +252,22 @@ def test_tiny_generator_exports_to_onnx_and_matches(tmp_path, tiny):
     model = onnx.load(str(path))
     convs = [n for n in model.graph.node if n.op_type == "Conv"]
     assert convs and all(all(a.name != "group" or a.i == 1 for a in n.attribute) for n in convs)
+
+
+def test_tiny_encoders_export_to_onnx_and_match(tmp_path, tiny):
+    ort = pytest.importorskip("onnxruntime")
+    nets = build_networks(tiny, seed=0).eval()
+    maps, drawing = _inputs(tiny, b=1)
+    cases = {
+        "geonet": (nets.geonet, (maps,), ["maps"]),
+        "stylenet": (nets.stylenet, (drawing, maps), ["drawing", "maps"]),
+    }
+    for name, (module, args, names) in cases.items():
+        path = tmp_path / f"{name}.onnx"
+        torch.onnx.export(
+            module, args, str(path), input_names=names, dynamo=False, opset_version=17
+        )
+        sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+        got = sess.run(None, {n: a.numpy() for n, a in zip(names, args)})[0]
+        with torch.no_grad():
+            np.testing.assert_allclose(got, module(*args).numpy(), atol=1e-5, err_msg=name)

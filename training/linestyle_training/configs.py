@@ -55,6 +55,8 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "noise_mode": ("random", "const", "off"),
     "geometry_skips": ("none", "concat", "spade"),
     "recon": ("l1", "bce", "focal", "dice", "bce+dice", "focal+dice"),
+    "intrinsic": ("paper", "relative"),
+    "stylenet_arch": ("paper", "ink-pooled"),
 }
 
 #: the VGG16 layers the perceptual, interpolation and embedding losses can tap
@@ -78,6 +80,8 @@ class Config:
     stylenet_channels: tuple[int, ...] = (32, 64, 128, 128)  # trunk like GeoNet's
     stylenet_extra_channels: tuple[int, ...] = (256, 256, 512)  # more stride-2 layers, then mean
     stylenet_norm: str = "group"
+    # "paper": trunk + global mean; "ink-pooled": shallow local features pooled by the ink
+    stylenet_arch: str = "ink-pooled"
     z_dim: int = 512
     # ---- Generator G ---------------------------------------------------------------------------
     generator_input: str = (
@@ -98,6 +102,10 @@ class Config:
     w_recon: float = 1.0
     w_percep: float = 1.0
     w_intrinsic: float = 1.0
+    # "paper": mean((z_a - z_b)²) (eq. 7), which one constant code for every drawing also meets;
+    # "relative": the same divided by the spread of all codes in the batch, so it is met only by
+    # codes that keep the style and drop the geometry (no collapse)
+    intrinsic: str = "relative"
     w_sparsity: float = 0.1
     w_interp: float = 1.0
     w_stroke: float = 1.0
@@ -236,6 +244,8 @@ _PRESETS: dict[str, dict] = {
         geonet_channels=(32, 64, 256, 512),
         stylenet_channels=(32, 64, 256, 512),
         stylenet_extra_channels=(512, 1024, 1024, 2048, 2048),
+        stylenet_arch="paper",
+        intrinsic="paper",
         z_dim=2048,
         widths=(512, 256, 128, 64),
         architecture="resnet",

@@ -32,6 +32,17 @@ Returned dicts map names to scalar tensors: each term already multiplied by its 
 ``"fake/..."`` the detached generated drawings, which :func:`discriminator_losses` reuses so the D
 step needs no extra generator pass.
 
+One training step (what ``linestyle_training.synthetic.train_synthetic`` does)::
+
+    nets.discriminator.requires_grad_(False)          # G's adv term must not leave grads in D
+    out = generator_losses(nets, batch, config, step)
+    opt_g.zero_grad(); out["total"].backward(); opt_g.step()
+    nets.discriminator.requires_grad_(True)
+    if discriminator_active(config, step):
+        fakes = {k: v for k, v in out.items() if k.startswith("fake/")}
+        d = discriminator_losses(nets, batch, config, step, fakes=fakes)
+        opt_d.zero_grad(); d["total"].backward(); opt_d.step()
+
 Why ``lite`` differs from ``paper``
 -----------------------------------
 With equal weights L_recon + L_sparsity = |1 - y| + |y| = 1 on every ink pixel whatever y is, and
@@ -66,6 +77,7 @@ __all__ = [
     "perceptual_loss",
     "vgg_features",
     "intrinsic_loss",
+    "relative_intrinsic_loss",
     "sparsity_loss",
     "interpolation_loss",
     "strokeness_loss",
@@ -172,6 +184,20 @@ def perceptual_loss(
 def intrinsic_loss(z_a: torch.Tensor, z_b: torch.Tensor) -> torch.Tensor:
     """Eq. (7) on normalised codes, as a mean over dimensions: mean((z_a - z_b)²)."""
     return (z_a - z_b).square().mean()
+
+
+def relative_intrinsic_loss(
+    z_a: torch.Tensor, z_b: torch.Tensor, codes: torch.Tensor, eps: float = 1e-8
+) -> torch.Tensor:
+    """Eq. (7) relative to the spread of the batch: mean((z_a - z_b)²) / mean over all pairs of
+    ``codes`` (N, z_dim) of mean((z_i - z_j)²).
+
+    The paper's form is also minimised by one constant code for every drawing, after which the
+    generator has no style to read. This ratio cannot be lowered that way: same-label codes must
+    be close *compared with the others*, so the codes keep the label and drop the geometry.
+    """
+    spread = 2.0 * codes.var(dim=0, unbiased=False).mean()
+    return intrinsic_loss(z_a, z_b) / (spread + eps)
 
 
 def sparsity_loss(pred: torch.Tensor) -> torch.Tensor:
@@ -348,7 +374,12 @@ def generator_losses(
         out["recon_2"] = w["recon_2"] * reconstruction_loss(
             logits[b : 2 * b], batch["drawing_a2"], config
         )
-    out["intrinsic"] = w["intrinsic"] * intrinsic_loss(z_a, z_1) if w["intrinsic"] else zero
+    if not w["intrinsic"]:
+        out["intrinsic"] = zero
+    elif config.intrinsic == "relative":
+        out["intrinsic"] = w["intrinsic"] * relative_intrinsic_loss(z_a, z_1, codes)
+    else:
+        out["intrinsic"] = w["intrinsic"] * intrinsic_loss(z_a, z_1)
     out["sparsity"] = w["sparsity"] * sparsity_loss(i_1) if w["sparsity"] else zero
 
     vgg_interp = interp_now and w["interp"] > 0
@@ -391,6 +422,7 @@ def generator_losses(
         out["stat/ink_target"] = drawing_a.mean()
         out["stat/w_sparsity"] = zero + w["sparsity"]
         out["stat/z_distance"] = (z_a - z_1).square().mean()
+        out["stat/z_spread"] = 2.0 * codes.var(dim=0, unbiased=False).mean()
     out["fake/a"] = i_1.detach()
     if second:
         out["fake/2"] = i_2.detach()

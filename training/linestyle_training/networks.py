@@ -494,25 +494,53 @@ class GeoNet(nn.Module):
 class StyleNet(nn.Module):
     """E_S: drawing (B, 1, H, W) ⊕ maps (B, 6, H, W) -> z (B, z_dim), 2nd-moment normalised (eq. 2).
 
-    A GeoNet-like trunk, then ``len(stylenet_extra_channels)`` more stride-2 layers (five in the
-    paper), a global mean over the remaining positions and a linear layer. The normalisation makes
-    ``mean(z²) = 1``, so the intrinsic loss (eq. 7) cannot be met by shrinking every code.
+    ``stylenet_arch = "paper"``: a GeoNet-like trunk, then ``len(stylenet_extra_channels)`` more
+    stride-2 layers (five in the paper), a global mean and a linear layer.
+
+    ``stylenet_arch = "ink-pooled"`` (lite): an NPR style is a function of *which local geometry
+    gets ink*, and a deep trunk's global mean is dominated by the geometry itself (measured: codes
+    of two styles on one frame were 10x closer than codes of one style on two frames, and stayed
+    so in training). So the input also holds ``drawing * maps`` (the geometry under the strokes),
+    a shallow conv stack (to H/4, receptive field 17 px) describes the local geometry, and its
+    features are pooled twice - weighted by the ink and over the whole frame - before an MLP.
+
+    The normalisation makes ``mean(z²) = 1``, so the intrinsic loss cannot be met by shrinking z.
     """
 
     def __init__(self, config: Config):
         super().__init__()
-        self.trunk = _trunk(
-            1 + config.map_channels,
-            tuple(config.stylenet_channels) + tuple(config.stylenet_extra_channels),
-            0,
-            config.stylenet_norm,
-        )
-        last = (tuple(config.stylenet_channels) + tuple(config.stylenet_extra_channels))[-1]
-        self.to_code = nn.Linear(last, config.z_dim)
+        self.arch = config.stylenet_arch
+        m = config.map_channels
+        if self.arch == "paper":
+            widths = tuple(config.stylenet_channels) + tuple(config.stylenet_extra_channels)
+            self.trunk = _trunk(1 + m, widths, 0, config.stylenet_norm)
+            self.to_code = nn.Linear(widths[-1], config.z_dim)
+        else:
+            c0, c1 = config.stylenet_channels[0], config.stylenet_channels[1]
+            self.local = nn.Sequential(
+                nn.Conv2d(1 + 2 * m, c0, 3, stride=2, padding=1),
+                nn.PReLU(c0),
+                nn.Conv2d(c0, c0, 3, padding=1),
+                nn.PReLU(c0),
+                nn.Conv2d(c0, c1, 3, stride=2, padding=1),
+                nn.PReLU(c1),
+                nn.Conv2d(c1, c1, 3, padding=1),
+                nn.PReLU(c1),
+            )
+            hidden = config.stylenet_extra_channels[-1]
+            self.to_code = nn.Sequential(
+                nn.Linear(2 * c1, hidden), nn.LeakyReLU(0.2), nn.Linear(hidden, config.z_dim)
+            )
 
     def forward(self, drawing: torch.Tensor, maps: torch.Tensor) -> torch.Tensor:
-        h = self.trunk(torch.cat([drawing, maps], dim=1))
-        return normalize_2nd_moment(self.to_code(h.mean(dim=(2, 3))))
+        if self.arch == "paper":
+            h = self.trunk(torch.cat([drawing, maps], dim=1)).mean(dim=(2, 3))
+        else:
+            local = self.local(torch.cat([drawing, maps, drawing * maps], dim=1))
+            ink = F.avg_pool2d(drawing, 4)
+            weight = ink / (ink.sum(dim=(2, 3), keepdim=True) + 1e-6)
+            h = torch.cat([(local * weight).sum(dim=(2, 3)), local.mean(dim=(2, 3))], dim=1)
+        return normalize_2nd_moment(self.to_code(h))
 
 
 # ---------------------------------------------------------------------------------------------
