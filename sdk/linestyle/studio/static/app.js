@@ -59,7 +59,7 @@ function failed(err, what) {
 }
 
 function fmtFrame(t) {
-  return Number.isInteger(t) ? String(t) : t.toFixed(2);
+  return String(Number(t));
 }
 
 function fmtSeconds(s) {
@@ -311,6 +311,10 @@ async function editKeyframe(t) {
 async function submitKeyframe(t = currentTime()) {
   if (state.busyKeys.has(t)) return;
   loadSheet(t);
+  if (!sheetHasInk() && keyAt(t)) {
+    message(`frame ${fmtFrame(t)} is a keyframe: Edit puts its drawing on the sheet; K replaces it`);
+    return;
+  }
   if (!sheetHasInk()) {
     // Nothing drawn: pin the frame as it looks now (its generated drawing).
     await startFromFrame();
