@@ -221,3 +221,28 @@ def test_stage_without_camera_uses_the_automatic_camera(tmp_path, model):
     assert out.returncode == 0, out.stderr
     assert "automatic camera" in out.stderr
     assert len(list((tmp_path / "o").glob("*.png"))) == 2
+
+
+def test_keyframe_drawings_are_reproduced_at_their_keyframes(tmp_path, seq, model):
+    from linestyle.cli.render import embed_keyframe_drawings
+    from linestyle.dataset import compose
+    from linestyle.gaussian import gaussian_blur
+
+    def pyramid(a, b):
+        kernels = model.manifest["embedding"]["pyramid_kernels"]
+        return sum(float(np.abs(gaussian_blur(a, k) - gaussian_blur(b, k)).mean()) for k in kernels)
+
+    drawings = {}
+    for t, label in ((34.0, "sc0-rv0-ar0"), (44.0, "sc3-rv3-ar3")):
+        drawings[t] = compose(ls.npr.layers(seq, t, model.size), label)
+        write_drawing(tmp_path / f"key{t:g}.png", drawings[t])
+    pairs = [(t, tmp_path / f"key{t:g}.png") for t in drawings]
+    keys = embed_keyframe_drawings(seq, model, pairs, model.size, "auto", tmp_path / "cache")
+    assert len(list((tmp_path / "cache").glob("*.npy"))) == 2  # embedded once, cached by content
+    out = dict(ls.render(seq, model, keys, times=list(drawings)))
+    preset = dict(ls.render(seq, model, times=list(drawings)))  # the bundle's default style
+    for t, target in drawings.items():
+        ours, theirs = pyramid(out[t], target), pyramid(preset[t], target)
+        assert ours < 0.8 * theirs, (t, ours, theirs)
+    again = embed_keyframe_drawings(seq, model, pairs, model.size, "auto", tmp_path / "cache")
+    np.testing.assert_array_equal(again.codes, keys.codes)
