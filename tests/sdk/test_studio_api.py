@@ -580,28 +580,32 @@ def test_export(client, tmp_path):
 
 
 def test_save_writes_the_sidecar_and_reopens(make_client, shot, seq, model, tmp_path):
-    from linestyle.usd import load_keyframes
+    from linestyle.usd import load_keyframes, sidecar_path
 
     client = make_client()
     job = upload(client, 12, npr_drawing(client, 12), refine=False).json()["job"]
     assert wait_job(client, job["id"])["state"] == "done"
-    r = client.post("/api/save", headers={**AUTH, "Origin": BASE})
-    assert r.status_code == 200
-    saved = r.json()
-    sidecar = Path(saved["sidecar"])
-    assert sidecar.parent == shot.parent and sidecar.is_file()
-    assert saved["keyframes"] == [12.0] and saved["unrefined"] == [12.0]
-    keys = load_keyframes(shot)
-    code = session_of(client).records[12.0].code
-    np.testing.assert_array_equal(keys.at(12), code)
-    drawing = Path(keys[12].drawing)
-    assert drawing.is_file() and drawing.parent == tmp_path / "out" / "keyframes"
-    # A new studio on the same shot starts from the sidecar's keyframes.
-    again = make_client()
-    keys = again.get("/api/keyframes", headers=AUTH).json()["keyframes"]
-    assert [(k["frame"], k["source"], k["stage"]) for k in keys] == [(12.0, "sidecar", "refined")]
-    assert again.get("/api/keyframes/12/drawing.png", headers=AUTH).status_code == 200
-    sidecar.unlink()
+    try:
+        r = client.post("/api/save", headers={**AUTH, "Origin": BASE})
+        assert r.status_code == 200
+        saved = r.json()
+        sidecar = Path(saved["sidecar"])
+        assert sidecar.parent == shot.parent and sidecar.is_file()
+        assert saved["keyframes"] == [12.0] and saved["unrefined"] == [12.0]
+        keys = load_keyframes(shot)
+        code = session_of(client).records[12.0].code
+        np.testing.assert_array_equal(keys.at(12), code)
+        drawing = Path(keys[12].drawing)
+        assert drawing.is_file() and drawing.parent == tmp_path / "out" / "keyframes"
+        # A new studio on the same shot starts from the sidecar's keyframes.
+        again = make_client()
+        keys = again.get("/api/keyframes", headers=AUTH).json()["keyframes"]
+        assert [(k["frame"], k["source"], k["stage"]) for k in keys] == [
+            (12.0, "sidecar", "refined")
+        ]
+        assert again.get("/api/keyframes/12/drawing.png", headers=AUTH).status_code == 200
+    finally:
+        sidecar_path(shot).unlink(missing_ok=True)
 
 
 def test_method_not_allowed_and_unknown_routes(client):

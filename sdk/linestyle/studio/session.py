@@ -178,6 +178,8 @@ class StudioSession:
         self.default_code = preset_code(model, style) if model.presets else None
         self.lock = threading.RLock()  # session state: frames, records, version
         self.geometry_lock = threading.RLock()  # the rasterizer and the per-frame caches
+        # NPR extraction takes ~1 s a frame: its own lock, so it never delays an edit's frames.
+        self.npr_lock = threading.Lock()
         self.version = 0
         self.frames = {t: FrameState(t) for t in self.times}
         self.records: dict[float, KeyRecord] = {}
@@ -351,7 +353,7 @@ class StudioSession:
             ) from None
         if style.kind != "npr":
             raise StudioHTTPError(400, f"{label}: only sc{{i}}-rv{{j}}-ar{{k}} mixes are drawn")
-        with self.geometry_lock:
+        with self.npr_lock:
             layers = self._npr.get(t)
             if layers is None:
                 from ..npr import layers as npr_layers
