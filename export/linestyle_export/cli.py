@@ -116,7 +116,7 @@ def main(
                 "z_dim",
                 "graphs",
                 "presets",
-                "gradient_rel_error",
+                "grad_error",
                 "size_bytes",
             ):
                 click.echo(f"{key:<20}{summary[key]}")

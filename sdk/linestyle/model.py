@@ -160,8 +160,12 @@ class Model:
             "normalisation": m.get("normalisation", {}).get("source"),
             "parity": None
             if not parity
-            else {k: v.get("max_abs", v.get("rel_error")) for k, v in parity.items() if k != "ok"},
-            "gradient_rel_error": grad.get("rel_error"),
+            else ", ".join(
+                f"{k} {v.get('max_abs', v.get('rel_error', float('nan'))):.1e}"
+                for k, v in parity.items()
+                if isinstance(v, dict)
+            ),
+            "grad_error": grad.get("rel_error"),
             "size_bytes": size,
             "weights_bytes": weights.stat().st_size if weights.is_file() else None,
             "commit": prov.get("commit"),
