@@ -46,7 +46,7 @@ import click
 )
 @click.option(
     "--steps",
-    default=30,
+    default=15,
     show_default=True,
     type=click.IntRange(1),
     help="L-BFGS iterations per embedding.",

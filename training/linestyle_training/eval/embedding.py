@@ -118,7 +118,7 @@ def embed(
     g: torch.Tensor | None = None,  # E_G(maps), computed when not given
     pyramid: bool = True,  # False: the plain L1 ablation (kernels = (1,))
     steps: int = 30,  # L-BFGS iterations
-    max_evaluations: int | None = None,  # default 1.5 × steps
+    max_evaluations: int | None = None,  # default 1.25 × steps
     start: torch.Tensor | None = None,  # default the StyleNet projection
     kernels: tuple[int, ...] | None = None,  # default model.config.pyramid_kernels
 ) -> EmbedResult:
@@ -143,7 +143,7 @@ def embed(
         [code],
         lr=1.0,
         max_iter=steps,
-        max_eval=max_evaluations or int(steps * 1.5) + 1,
+        max_eval=max_evaluations or int(steps * 1.25) + 1,
         history_size=10,
         tolerance_grad=1e-9,
         tolerance_change=1e-7,

@@ -56,7 +56,7 @@ class EvalOptions:
     shot: str | None = None  # default: the dataset's first shot
     frames: str | None = None  # "A:B" held-out time codes (default: unseen frames, see heldout)
     max_frames: int = 10  # consecutive held-out frames used
-    steps: int = 20  # L-BFGS iterations per embedding
+    steps: int = 15  # L-BFGS iterations per embedding
     triplets: int = 3  # disentanglement triplets (a, b, c)
     inbetweens: int = 3  # in-betweens of the static-frame interpolation
     train_samples: int = 160  # training drawings in the PCA cloud
@@ -488,17 +488,17 @@ def evaluate(
     for title, spec in npr_styles.items():
         npr_seq = [frames[t].drawing(spec) for t in times]
         per = M.frame_flickers(npr_seq, motions)
-        temporal[title] = {"npr": {"mean": _mean(per), "per_frame": per}}
+        raw = M.frame_flickers(npr_seq, [None] * len(motions))
+        temporal[title] = {
+            "npr": {"mean": _mean(per), "per_frame": per, "uncompensated": _mean(raw)}
+        }
         series[f"NPR {spec}"] = (xs, per)
         strip_rows.append(npr_seq)
         strip_labels.append(f"NPR {spec}")
         for role, m in models.items():
             ref = _t(npr_seq[0])
-            code = (
-                m.project(ref, maps_t[ta])
-                if spec in NPR_LABELS
-                else embed(m, ref, maps_t[ta], geo(m, ta, maps_t[ta]), steps=opts.steps).code
-            )
+            # the unseen spec at frame a is the first NPR test drawing: reuse its pyramid code
+            code = m.project(ref, maps_t[ta]) if spec in NPR_LABELS else codes[role][("npr", 0)]
             drawn = [_np(m.draw(geo(m, t, maps_t[t]), code, maps_t[t])) for t in times]
             per = M.frame_flickers(drawn, motions)
             temporal[title][role] = {
@@ -509,8 +509,6 @@ def evaluate(
             series[f"{role} {spec}"] = (xs, per)
             strip_rows.append(drawn)
             strip_labels.append(f"{role} {spec}")
-    static = frames[ta].drawing(labels[0])
-    temporal["static check"] = {"flicker_same_drawing": M.flicker(static, static)}
     results["temporal"] = temporal
     figs["flicker"] = str(
         figures.line_plot(
@@ -802,24 +800,22 @@ def _markdown(r: dict, roles: list[str]) -> str:
     )
     rows = []
     for title, t in r["temporal"].items():
-        if title == "static check":
-            continue
         rows.append(
-            [title, t["npr"]["mean"]]
+            [title, t["npr"]["mean"], t["npr"]["uncompensated"]]
             + [t[role]["mean"] for role in roles]
             + [t[role]["ink"] for role in roles]
         )
     add(
         _table(
-            ["style", "NPR per frame"]
+            ["style", "NPR per frame", "NPR, no motion compensation"]
             + [f"{role}" for role in roles]
             + [f"ink ({role})" for role in roles],
             rows,
         )
     )
     add(
-        f"\nSanity check: flicker of a drawing against itself = "
-        f"{_fmt(r['temporal']['static check']['flicker_same_drawing'])}.\n"
+        "\nThe uncompensated column is the NPR flicker without warping: the part of the frame "
+        "difference that is the mesh's own motion, which the warp removes.\n"
     )
     add(f"![flicker]({r['figures']['flicker']})\n")
     add(f"![constant style]({r['figures']['temporal_strip']})\n")
