@@ -622,3 +622,16 @@ def test_cli_studio_help_and_errors(tmp_path):
     assert r.exit_code == 0 and "Examples:" in r.output and "--no-browser" in r.output
     r = CliRunner().invoke(main, ["studio", str(tmp_path / "missing.usdc"), "--no-browser"])
     assert r.exit_code == 2 and "error:" in r.output
+
+
+def test_split_generation_equals_one_session(client, model):
+    """The two single-threaded sessions draw exactly what one session draws."""
+    from linestyle.render import GeometryCache
+
+    session = session_of(client)
+    assert session._split is not None
+    times = session.times[:6]
+    codes = np.stack([model.presets[model.default_preset]] * 6)
+    cache = GeometryCache.of(session.seq, model, model.size)
+    reference = model.generate(cache.geometry(times), codes, cache.maps_batch(times))
+    np.testing.assert_array_equal(session._generate(times, codes), reference)
