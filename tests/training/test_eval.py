@@ -265,7 +265,7 @@ def test_figures_write_pngs(tmp_path):
         xlabel="x",
         ylabel="y",
     )
-    assert Image.open(p).size == (520, 300)
+    assert Image.open(p).size[1] == 300 and Image.open(p).size[0] > 520  # + legend margin
     p = figures.scatter_plot(
         tmp_path / "s.png",
         np.random.default_rng(0).normal(size=(20, 2)),

@@ -112,11 +112,11 @@ def _fmt(v: float) -> str:
 
 
 class _Axes:
-    def __init__(self, size, xlim, ylim, title, xlabel, ylabel):
-        self.w, self.h = size
-        self.img = Image.new("RGB", size, (255, 255, 255))
+    def __init__(self, size, xlim, ylim, title, xlabel, ylabel, legend_width: int = 0):
+        self.w, self.h = size[0] + legend_width, size[1]
+        self.img = Image.new("RGB", (self.w, self.h), (255, 255, 255))
         self.draw = ImageDraw.Draw(self.img)
-        self.l, self.r, self.t, self.b = 56, 14, 24, 36
+        self.l, self.r, self.t, self.b = 56, 14 + legend_width, 24, 36
         self.xlim, self.ylim = xlim, ylim
         d = self.draw
         d.rectangle([self.l, self.t, self.w - self.r, self.h - self.b], outline=(0, 0, 0))
@@ -146,12 +146,18 @@ class _Axes:
         )
 
     def legend(self, names: Sequence[str], colors: Sequence[tuple]) -> None:
+        """In the right margin, outside the data."""
         y = self.t + 4
         for name, c in zip(names, colors):
-            x = self.w - self.r - 8 - _text_size(self.draw, name)[0] - 16
+            x = self.w - self.r + 10
             self.draw.rectangle([x, y + 3, x + 10, y + 9], fill=c)
             self.draw.text((x + 14, y), name, fill=(0, 0, 0), font=_font())
             y += 14
+
+
+def _legend_width(names) -> int:
+    probe = ImageDraw.Draw(Image.new("RGB", (1, 1)))
+    return max([_text_size(probe, str(n))[0] for n in names] + [0]) + 34
 
 
 def _limits(values: Sequence[float], margin: float = 0.05) -> tuple[float, float]:
@@ -185,6 +191,7 @@ def line_plot(
         title,
         xlabel,
         ylabel + (" (log10)" if log_y else ""),
+        legend_width=_legend_width(series),
     )
     colors = [PALETTE[i % len(PALETTE)] for i in range(len(series))]
     for (_name, (x, y)), c in zip(series.items(), colors):
@@ -214,7 +221,15 @@ def scatter_plot(
         np.asarray(t, np.float64).reshape(-1, 2) for t in trajectories.values()
     ]
     allp = np.concatenate(pts)
-    ax = _Axes(size, _limits(allp[:, 0]), _limits(allp[:, 1]), title, xlabel, ylabel)
+    ax = _Axes(
+        size,
+        _limits(allp[:, 0]),
+        _limits(allp[:, 1]),
+        title,
+        xlabel,
+        ylabel,
+        legend_width=_legend_width(trajectories),
+    )
     for x, y in np.asarray(background).reshape(-1, 2):
         px, py = ax.px(x, y)
         ax.draw.ellipse([px - 1.5, py - 1.5, px + 1.5, py + 1.5], fill=(170, 170, 170))
