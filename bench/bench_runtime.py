@@ -8,6 +8,10 @@ the fp32 peak of the machine (``--peak``, default 330 GFLOP/s: 2 AVX-512 cores).
     .venv/bin/python bench/bench_runtime.py                       # tiny and lite, 2 threads
     .venv/bin/python bench/bench_runtime.py --configs lite --threads 1 --repeats 30
 
+Both peers run without busy-waiting threads (ORT ``allow_spinning=0``, the runtime's default, and
+``OMP_WAIT_POLICY=PASSIVE`` for torch, set before torch is imported): on a shared machine a spinning
+OpenMP pool made torch eager 10-70x slower than its CPU time. ``--spin`` measures ORT spinning.
+
 Bundles are exported once into ``--cache`` (default ``out/bench_runtime``) from an untrained
 checkpoint of each config (latency does not depend on the weights' values) and reused.
 """
@@ -16,27 +20,33 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import statistics
 import sys
 import time
 from pathlib import Path
 
 
-def _median_ms(fn, repeats: int, warmup: int = 3) -> tuple[float, float]:
-    """Median wall and CPU (process, all threads) milliseconds per call.
+def _paired_ms(fns, repeats: int, warmup: int = 3) -> list[tuple[float, float]]:
+    """Median wall and CPU (process, all threads) ms per call of each function, run alternately.
 
-    On a shared machine the CPU time is the steadier number: it does not count the time the
-    process waits for a core (it still grows somewhat with cache and SMT contention).
+    Alternating the peers spreads the load of a shared machine evenly over them; the CPU time does
+    not count the time the process waits for a core (it still grows with cache and SMT contention).
     """
     for _ in range(warmup):
-        fn()
-    wall, cpu = [], []
+        for fn in fns:
+            fn()
+    wall = [[] for _ in fns]
+    cpu = [[] for _ in fns]
     for _ in range(repeats):
-        t0, c0 = time.perf_counter(), time.process_time()
-        fn()
-        wall.append(time.perf_counter() - t0)
-        cpu.append(time.process_time() - c0)
-    return 1000.0 * statistics.median(wall), 1000.0 * statistics.median(cpu)
+        for k, fn in enumerate(fns):
+            t0, c0 = time.perf_counter(), time.process_time()
+            fn()
+            wall[k].append(time.perf_counter() - t0)
+            cpu[k].append(time.process_time() - c0)
+    return [
+        (1000.0 * statistics.median(w), 1000.0 * statistics.median(c)) for w, c in zip(wall, cpu)
+    ]
 
 
 def _bundle(config_name: str, cache: Path, fresh: bool) -> tuple[Path, Path]:
@@ -58,7 +68,13 @@ def _bundle(config_name: str, cache: Path, fresh: bool) -> tuple[Path, Path]:
 
 
 def bench_config(
-    config_name: str, threads: int, repeats: int, cache: Path, fresh: bool, peak: float
+    config_name: str,
+    threads: int,
+    repeats: int,
+    cache: Path,
+    fresh: bool,
+    peak: float,
+    spin: bool = False,
 ) -> list[dict]:
     import linestyle
     import torch
@@ -69,7 +85,7 @@ def bench_config(
     ckpt, bundle = _bundle(config_name, cache, fresh)
     config, nets = load_checkpoint(ckpt)
     nets.generator.set_noise_mode(linestyle.load_model(bundle).manifest["generator"]["noise_mode"])
-    model = linestyle.load_model(bundle, threads=threads)
+    model = linestyle.load_model(bundle, threads=threads, spin=spin)
     torch.set_num_threads(threads)
 
     ex = graphs.example_inputs(nets, config, 1, seed=0)
@@ -102,12 +118,15 @@ def bench_config(
         ("embed loss+grad", lambda: model.embed_loss_and_grad(g, z, target, maps), torch_grad),
     ]
     for name, ort_fn, torch_fn in cases:
-        ort_ms, ort_cpu = _median_ms(ort_fn, repeats)
         if name == "embed loss+grad":
-            torch_ms, torch_cpu = _median_ms(torch_fn, repeats)
+            torch_call = torch_fn
         else:
-            with torch.no_grad():
-                torch_ms, torch_cpu = _median_ms(torch_fn, repeats)
+
+            def torch_call(fn=torch_fn):
+                with torch.no_grad():
+                    fn()
+
+        (ort_ms, ort_cpu), (torch_ms, torch_cpu) = _paired_ms([ort_fn, torch_call], repeats)
         rows.append(
             {
                 "config": config_name,
@@ -141,12 +160,17 @@ def main(argv=None) -> int:
     parser.add_argument("--cache", type=Path, default=Path("out/bench_runtime"))
     parser.add_argument("--fresh", action="store_true", help="re-export the bundles")
     parser.add_argument("--peak", type=float, default=330.0, help="fp32 peak GFLOP/s")
+    parser.add_argument("--spin", action="store_true", help="let ORT threads busy-wait")
     args = parser.parse_args(argv)
+    if "torch" not in sys.modules:
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     logging.basicConfig(level=logging.WARNING)
 
     rows = []
     for name in args.configs:
-        rows += bench_config(name, args.threads, args.repeats, args.cache, args.fresh, args.peak)
+        rows += bench_config(
+            name, args.threads, args.repeats, args.cache, args.fresh, args.peak, args.spin
+        )
 
     print(f"\n# per-frame latency, batch 1, {args.threads} threads, median of {args.repeats}")
     print(

@@ -51,7 +51,10 @@ class PCA:
 
 
 def load_model(
-    path: str | os.PathLike | None = None, threads: int | None = None, verify: bool = True
+    path: str | os.PathLike | None = None,
+    threads: int | None = None,
+    verify: bool = True,
+    spin: bool = False,
 ) -> Model:
     """Open a model bundle (folder or ``.zip``); ``None`` is the default bundle shipped with
     linestyle.
@@ -61,6 +64,9 @@ def load_model(
     path : bundle folder or ``.zip`` (``linestyle-export`` writes them); None: the bundled default.
     threads : ONNX Runtime intra-op threads per session (default: ``os.cpu_count()``).
     verify : check every file's sha256 against the manifest.
+    spin : let ONNX Runtime's threads busy-wait between operators (a little lower latency on an
+        idle machine; off by default because spinning threads take the cores from the map and
+        stroke stages that run between network calls, and from other processes).
 
     Raises
     ------
@@ -74,14 +80,15 @@ def load_model(
                 "pass a bundle with --model / load_model(path) (linestyle-export writes one)"
             )
         path = DEFAULT_MODEL_DIR
-    return Model(open_bundle(path, verify=verify), threads=threads)
+    return Model(open_bundle(path, verify=verify), threads=threads, spin=spin)
 
 
 class Model:
     """GeoNet, StyleNet, the generator and the embedding loss / gradient of one bundle."""
 
-    def __init__(self, bundle: Bundle, threads: int | None = None):
+    def __init__(self, bundle: Bundle, threads: int | None = None, spin: bool = False):
         self.bundle = bundle
+        self.spin = bool(spin)
         self.manifest = bundle.manifest
         self.threads = int(threads) if threads else (os.cpu_count() or 1)
         self._sessions: dict[str, object] = {}
@@ -187,6 +194,9 @@ class Model:
             opts.intra_op_num_threads = self.threads
             opts.inter_op_num_threads = 1
             opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+            opts.add_session_config_entry(
+                "session.intra_op.allow_spinning", "1" if self.spin else "0"
+            )
             try:
                 sess = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
             except Exception as exc:  # onnxruntime raises its own exception types
