@@ -343,6 +343,10 @@ def tiny_runs(tmp_path_factory):
         + cheap,
     )
     assert r.exit_code == 0, r.output
+    # "a model of one shot fine-tuned on another": here simply one more step on the same data
+    ft = ["-q", "finetune", str(root / "run"), str(data), "-o", str(root / "ft")]
+    r = runner.invoke(main, ft + cheap[:-4] + ["--steps", "1", "--threads", "1"])
+    assert r.exit_code == 0, r.output
     torch.set_num_threads(threads)
     return root
 
@@ -363,6 +367,8 @@ def test_eval_end_to_end_writes_every_table_and_figure(tiny_runs):
             str(out),
             "--baseline",
             str(root / "vanilla" / "checkpoints" / "best.pt"),
+            "--finetuned",
+            str(root / "ft"),
             "--quick",
             "--steps",
             "2",
@@ -384,7 +390,7 @@ def test_eval_end_to_end_writes_every_table_and_figure(tiny_runs):
     ):
         assert heading in text
     assert "not seen in training" in text  # frames 5..7 are outside the 1..4 training frames
-    assert "| ours |" in text and "| baseline |" in text
+    assert "| ours |" in text and "| baseline |" in text and "| finetuned |" in text
     assert "L_interp / d" in text and "L_stroke" in text
     results = json.loads((out / "results.json").read_text())
     assert results["frames"] == [5.0, 6.0, 7.0]
