@@ -303,6 +303,12 @@ def test_drawing_has_version_stage_and_etag(client):
     rgba = decode(client.get("/api/frame/5/drawing.png?transparent=1", headers=AUTH).content)
     assert rgba.shape == (64, 64, 4)
     np.testing.assert_allclose(rgba[..., 3].astype(int), 255 - drawing.astype(int), atol=1)
+    # The stroke-style picker's preview: the frame vectorised and redrawn in that style.
+    r = client.get("/api/frame/5/drawing.png?stroke_style=brushy", headers=AUTH)
+    assert r.status_code == 200 and r.headers["etag"] != etag
+    assert decode(r.content).shape == (64, 64)
+    r = client.get("/api/frame/5/drawing.png?stroke_style=nope", headers=AUTH)
+    assert r.status_code == 400 and "stroke style" in r.json()["error"]
 
 
 @pytest.mark.parametrize(
@@ -471,7 +477,20 @@ def test_replace_and_refine_keyframe(client):
     assert key["stage"] == "refined" and key["report"]["method"] == "gradient"
 
 
-def test_cancelled_job_stops(make_client):
+def slow_embedding(monkeypatch, model, seconds=0.02):
+    """Each L-BFGS evaluation takes at least ``seconds`` more: the refinement cannot converge
+    before the test has cancelled it."""
+    original = model.embed_loss_and_grad
+
+    def slow(*args, **kwargs):
+        time.sleep(seconds)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(model, "embed_loss_and_grad", slow)
+
+
+def test_cancelled_job_stops(make_client, model, monkeypatch):
+    slow_embedding(monkeypatch, model)
     client = make_client(embed_budget=60.0, embed_steps=100_000)
     session = session_of(client)
     job = upload(client, 16, npr_drawing(client, 16)).json()["job"]
@@ -496,7 +515,8 @@ def test_cancelled_job_stops(make_client):
     assert client.post("/api/jobs/nope/cancel", headers=AUTH).status_code == 404
 
 
-def test_newer_edit_cancels_older_job(make_client):
+def test_newer_edit_cancels_older_job(make_client, model, monkeypatch):
+    slow_embedding(monkeypatch, model)
     client = make_client(embed_budget=30.0, embed_steps=100_000)
     first = upload(client, 8, npr_drawing(client, 8)).json()["job"]
     session_of(client).embed_budget = 0.4  # the second job refines quickly
@@ -635,3 +655,52 @@ def test_split_generation_equals_one_session(client, model):
     cache = GeometryCache.of(session.seq, model, model.size)
     reference = model.generate(cache.geometry(times), codes, cache.maps_batch(times))
     np.testing.assert_array_equal(session._generate(times, codes), reference)
+
+
+def test_cli_serves_on_loopback_with_the_printed_token(shot, tmp_path):
+    """``linestyle studio`` end to end over a real socket: the printed URL works, nothing else."""
+    import os
+    import socket
+    import subprocess
+    import sys
+
+    import httpx
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    cmd = [sys.executable, "-m", "linestyle", "studio", str(shot), "--model", str(MODEL),
+           "--port", str(port), "--no-browser", "--output", str(tmp_path / "cli-out")]  # fmt: skip
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )  # fmt: skip
+    try:
+        url = None
+        for line in proc.stdout:
+            if line.startswith("open http://"):
+                url = line.split()[1]
+                break
+        assert url and url.startswith(f"http://127.0.0.1:{port}/?token=")
+        token = url.split("token=")[1]
+        end = time.monotonic() + 30
+        while True:
+            try:
+                r = httpx.get(
+                    f"http://127.0.0.1:{port}/api/shot", headers={"X-LineStyle-Token": token}
+                )
+                break
+            except httpx.ConnectError:
+                assert time.monotonic() < end, "the server did not start"
+                time.sleep(0.1)
+        assert r.status_code == 200 and len(r.json()["frames"]) == 48
+        assert httpx.get(f"http://127.0.0.1:{port}/api/shot").status_code == 401
+        r = httpx.get(
+            f"http://127.0.0.1:{port}/api/shot",
+            headers={"X-LineStyle-Token": token, "Host": "rebound.example"},
+        )
+        assert r.status_code == 403
+        assert "server" not in r.headers  # no server banner
+    finally:
+        proc.terminate()
+        proc.wait(10)

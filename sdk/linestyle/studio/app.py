@@ -230,8 +230,12 @@ def create_app(
     async def drawing_png(request: Request):
         t = frame_of(request)
         transparent = _flag(request.query_params.get("transparent"))
-        data, version, stage_name = await run_in_threadpool(session.drawing_png, t, transparent)
-        etag = f'"f{t:g}-v{version}{"-a" if transparent else ""}"'
+        style = request.query_params.get("stroke_style") or None
+        data, version, stage_name = await run_in_threadpool(
+            session.drawing_png, t, transparent, style
+        )
+        variant = ("-a" if transparent else "") + (f"-{style}" if style else "")
+        etag = f'"f{t:g}-v{version}{variant}"'
         return _png(
             data,
             etag,

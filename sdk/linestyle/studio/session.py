@@ -180,6 +180,8 @@ class StudioSession:
         self.geometry_lock = threading.RLock()  # the rasterizer and the per-frame caches
         # NPR extraction takes ~1 s a frame: its own lock, so it never delays an edit's frames.
         self.npr_lock = threading.Lock()
+        self.stroke_lock = threading.Lock()
+        self._restylers: dict[str, object] = {}
         self.version = 0
         self.frames = {t: FrameState(t) for t in self.times}
         self.records: dict[float, KeyRecord] = {}
@@ -397,18 +399,50 @@ class StudioSession:
                 self._publish(t, d, codes[i], stages[i])
             return fs.drawing, fs.version, fs.stage
 
-    def drawing_png(self, t: float, transparent: bool = False) -> tuple[bytes, int, str]:
+    def drawing_png(
+        self, t: float, transparent: bool = False, stroke_style: str | None = None
+    ) -> tuple[bytes, int, str]:
+        """PNG bytes of the current drawing (optionally redrawn in a stroke style), its version
+        and stage; encoded once per version."""
+        if stroke_style is not None:
+            self.check_stroke_style(stroke_style)
         drawing, version, stage = self.drawing(t)
-        key = "rgba" if transparent else "grey"
+        key = ("rgba" if transparent else "grey") + (f":{stroke_style}" if stroke_style else "")
         with self.lock:
             fs = self.frames[t]
             cached = fs.png.get(key) if fs.version == version else None
         if cached is None:
+            if stroke_style is not None:
+                drawing = self.restyle(drawing, stroke_style)
             cached = encode_drawing(drawing, transparent)
             with self.lock:
                 if fs.version == version:
                     fs.png[key] = cached
         return cached, version, stage
+
+    def restyle(self, drawing: np.ndarray, stroke_style: str) -> np.ndarray:
+        """One frame vectorised and redrawn in ``stroke_style`` (no frame-to-frame tracking: a
+        preview for the style picker; exports track strokes across frames)."""
+        from ..strokes.pipeline import Restyler
+        from ..strokes.render import rasterise
+
+        with self.stroke_lock:
+            restyler = self._restylers.get(stroke_style)
+            if restyler is None:
+                restyler = self._restylers[stroke_style] = Restyler(stroke_style, boil=True)
+            strokes = restyler.drawing(drawing)
+        if not strokes:
+            return np.zeros_like(np.asarray(drawing, np.float32))
+        return np.asarray(rasterise(strokes, self.size), np.float32)
+
+    def check_stroke_style(self, stroke_style: str) -> None:
+        styles = self.stroke_styles()
+        if stroke_style not in styles:
+            raise StudioHTTPError(
+                400,
+                f"unknown stroke style {str(stroke_style)[:40]!r}; styles are "
+                f"{', '.join(styles) or 'none (the stroke module is unavailable)'}",
+            )
 
     def key_drawing(self, t: float) -> np.ndarray:
         with self.lock:
@@ -691,13 +725,7 @@ class StudioSession:
         if kind not in EXPORT_KINDS:
             raise StudioHTTPError(400, f"export kind {str(kind)[:20]!r}: choose png, gif or svg")
         if stroke_style is not None:
-            styles = self.stroke_styles()
-            if stroke_style not in styles:
-                raise StudioHTTPError(
-                    400,
-                    f"unknown stroke style {str(stroke_style)[:40]!r}; styles are "
-                    f"{', '.join(styles) or 'none (the stroke module is unavailable)'}",
-                )
+            self.check_stroke_style(stroke_style)
         return self.jobs.submit(
             "export", lambda ctx: self._export_job(ctx, kind, stroke_style), lane="export"
         )
