@@ -230,10 +230,12 @@ class EvalShot:
             prim=config.get("prim"),
             subdivide=int(config.get("subdivide") or 0),
         )
-        self.source = NPRSource(
-            self.seq, self.size, renderer, info={"normalisation": info.get("normalisation")}
+        self.source = NPRSource(  # the dataset's own normalisation and NPR levels
+            self.seq,
+            self.size,
+            renderer,
+            info={k: info.get(k) for k in ("normalisation", "npr_thresholds")},
         )
-        _set_levels(self.seq, info.get("npr_thresholds"))
         self.renderer = renderer
         self._frames: dict[float, EvalFrame] = {}
 
@@ -265,23 +267,6 @@ class EvalShot:
 
     def close(self) -> None:
         self.source.close()
-
-
-def _set_levels(seq, stored: dict | None) -> None:
-    """Use the dataset's stored NPR levels (every field :class:`Levels` has, tables as tuples)."""
-    import dataclasses
-
-    from linestyle.npr import levels
-
-    if not stored:
-        return
-    names = {f.name for f in dataclasses.fields(levels.Levels)}
-    kwargs = {k: v for k, v in stored.items() if k in names and k != "table"}
-    table = stored.get("table") or {}
-    kwargs["table"] = {k: tuple(tuple(x) for x in v) for k, v in table.items()} or dict(
-        levels.DEFAULT_LEVELS
-    )
-    seq.cache[levels.CACHE_KEY] = levels.Levels(**kwargs)
 
 
 def training_times(provenance: dict, data, shot: str) -> list[float]:

@@ -208,6 +208,16 @@ def evaluate(
         f"held-out frames of {shot_name}: {times[0]:g}..{times[-1]:g} ({len(times)}, "
         f"{'unseen in training' if unseen else 'seen in training: unseen styles only'})"
     )
+    consistency = _consistency(shot, dataset, shot_name)
+    if consistency and consistency["drawing_l1"] > 1e-3:
+        log.warning(
+            "%s: frame %g redrawn now differs from the stored training drawing (mean |diff| "
+            "%.4f): the NPR code changed since the dataset was made; held-out drawings are "
+            "drawn by the current code",
+            folders[0],
+            consistency["time"],
+            consistency["drawing_l1"],
+        )
     rng = np.random.default_rng(opts.seed)
     geo = _Geometry()
     frames = {}
@@ -243,6 +253,7 @@ def evaluate(
         "frames": times,
         "unseen": unseen,
         "trained_frames": len(trained),
+        "consistency": consistency,
         "labels": labels,
         "specs": specs,
         "vgg": vstat,
@@ -590,6 +601,28 @@ def evaluate(
     return results
 
 
+def _consistency(shot: EvalShot, dataset, shot_name: str) -> dict | None:
+    """Redraw one stored frame of the shot and compare: held-out frames are drawn by the code
+    running now, training frames by the code that made the dataset."""
+    idx = dataset.shot_frames(shot_name)
+    if not idx:
+        return None
+    i = idx[0]
+    t = dataset.frames[i][1]
+    if not any(abs(t - c) < 1e-6 for c in shot.time_codes):
+        return None
+    labels = ["sc0-rv0-ar0", "sc3-rv3-ar3"]
+    f = shot.frame(t)
+    got = dataset.read(i, labels)
+    return {
+        "time": t,
+        "drawing_l1": float(np.mean([np.abs(f.drawing(k) - got[k]).mean() for k in labels])),
+        "ink_stored": float(np.mean([got[k].mean() for k in labels])),
+        "maps_max": float(np.abs(f.maps - got["maps"]).max()),
+        "code_version": dataset.manifest.get("code_version"),
+    }
+
+
 def _jsonable(v):
     if isinstance(v, dict):
         return {str(k): _jsonable(x) for k, x in v.items()}
@@ -652,6 +685,21 @@ def _markdown(r: dict, roles: list[str]) -> str:
         f"{', '.join(r['labels'])}; unseen NPR specs {', '.join(r['specs'])}. "
         f"L-BFGS {r['options']['steps']} iterations. Wall time {r['seconds']:.0f} s.\n"
     )
+    c = r.get("consistency")
+    if c:
+        ok = c["drawing_l1"] <= 1e-3
+        add(
+            f"NPR consistency: frame {c['time']:g} redrawn now vs stored in the dataset: mean "
+            f"|diff| {c['drawing_l1']:.4f} (stored ink {c['ink_stored']:.4f}), maps max |diff| "
+            f"{c['maps_max']:.4f}. "
+            + (
+                "The held-out drawings are drawn like the training drawings.\n"
+                if ok
+                else "**The NPR code changed since the dataset was made** (dataset code "
+                f"`{c['code_version']}`): held-out drawings are drawn by the current code, so "
+                "part of every held-out error is this drift.\n"
+            )
+        )
     add(
         "Units: every term is a mean (per pixel or feature element), like the training losses; "
         "the paper reports sums, so only rankings compare with its tables. See "
