@@ -827,7 +827,7 @@ def _split_generators(model):
 
     if not isinstance(model, Model) or model.threads < 2 or (os.cpu_count() or 1) < 2:
         return None
-    models = [Model(model.bundle, threads=1) for _ in range(2)]
+    models = [Model(model.bundle, threads=1, spin=getattr(model, "spin", False)) for _ in range(2)]
     return ThreadPoolExecutor(2, thread_name_prefix="studio-generate"), models
 
 
