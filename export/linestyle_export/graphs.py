@@ -28,7 +28,9 @@ translation. So the graph is traced twice with :func:`torch.fx.experimental.prox
 2. ``torch.func.grad_and_value`` of that graph with :data:`BACKWARD_DECOMPOSITIONS`:
    ``convolution_backward`` becomes a convolution with the flipped, transposed weight (stride 1) or a
    transposed convolution (stride > 1) — plus the weight gradient where one is requested — and
-   ``slice_backward`` becomes a zero pad.
+   ``slice_backward`` becomes a zero pad. ``upsample_bilinear2d_backward`` (only reached if an
+   upsampling escapes pass 1) becomes its adjoint in slices; keeping ``Resize`` in the forward and
+   using that adjoint measured no faster on the lite gradient graph, so pass 1 rewrites it.
 
 The result is exported with dynamo at opset 18. ``z`` stays a graph *input*: as an initialiser it is
 constant-folded and the gradient silently breaks.
@@ -239,10 +241,43 @@ def _slice_backward(grad_output, input_sizes, dim, start, end, step):
     return F.pad(g, pad)
 
 
+def _upsample2x_adjoint_axis(g: Tensor, dim: int) -> Tensor:
+    """Adjoint of :func:`_upsample2x_axis`: (…, 2n, …) gradient -> (…, n, …).
+
+    x[i] feeds out[2i], out[2i+1] with 3/4 and out[2i-1], out[2i+2] with 1/4; at the edges the
+    clamped neighbour is x itself, so x[0] also takes 1/4 of out[0] and x[n-1] of out[2n-1].
+    """
+    n = g.shape[dim] // 2
+    shape = list(g.shape)
+    shape[dim : dim + 1] = [n, 2]
+    pairs = g.reshape(shape)
+    even = aten.select.int(pairs, dim + 1, 0)
+    odd = aten.select.int(pairs, dim + 1, 1)
+    if n == 1:
+        return even + odd
+    from_prev = torch.cat([_take(even, dim, 0, 1), _take(odd, dim, 0, n - 1)], dim)
+    from_next = torch.cat([_take(even, dim, 1, n), _take(odd, dim, n - 1, n)], dim)
+    return 0.75 * (even + odd) + 0.25 * (from_prev + from_next)
+
+
+def _upsample_bilinear2d_backward(
+    grad_output, output_size, input_size, align_corners, scales_h=None, scales_w=None
+):
+    h, w = input_size[-2], input_size[-1]
+    if align_corners or list(output_size) != [2 * h, 2 * w]:
+        raise ExportError(
+            f"gradient export supports ×2 bilinear upsampling with align_corners=False only, "
+            f"got {h}x{w} -> {list(output_size)} align_corners={align_corners}"
+        )
+    g = _upsample2x_adjoint_axis(grad_output, grad_output.ndim - 1)
+    return _upsample2x_adjoint_axis(g, g.ndim - 2)
+
+
 #: pass-2 table: backward ops without an ONNX translation
 BACKWARD_DECOMPOSITIONS: dict = {
     aten.convolution_backward.default: _convolution_backward,
     aten.slice_backward.default: _slice_backward,
+    aten.upsample_bilinear2d_backward.default: _upsample_bilinear2d_backward,
 }
 
 

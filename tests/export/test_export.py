@@ -60,6 +60,16 @@ def test_upsample_rewrite_matches_bilinear(shape):
     assert torch.allclose(got, want, atol=1e-12)
 
 
+@pytest.mark.parametrize("shape", [(1, 3, 4, 5), (2, 2, 1, 3)])
+def test_upsample_backward_rewrite_is_the_adjoint(shape):
+    x = torch.randn(*shape, dtype=torch.float64, requires_grad=True)
+    y = F.interpolate(x, scale_factor=2, mode="bilinear", align_corners=False)
+    gy = torch.randn_like(y)
+    (want,) = torch.autograd.grad(y, x, gy)
+    got = graphs._upsample_bilinear2d_backward(gy, list(y.shape[-2:]), list(shape), False)
+    assert torch.allclose(got, want, atol=1e-12)
+
+
 @pytest.mark.parametrize("mode", ["reflect", "replicate"])
 def test_pad_rewrite_matches_torch(mode):
     x = torch.randn(2, 3, 5, 6)
@@ -408,6 +418,7 @@ def test_checkpoint_round_trip_and_errors(tiny, tmp_path):
     assert torch.load(path, weights_only=True)["optimizer"] == {"lr": 0.1}
     # a failed write keeps the previous checkpoint and leaves no temporary file
     before = path.read_bytes()
+
     class Unpicklable:
         def __reduce__(self):
             raise RuntimeError("cannot pickle")
