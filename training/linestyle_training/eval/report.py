@@ -512,10 +512,17 @@ def evaluate(
             code = m.project(ref, maps_t[ta]) if spec in NPR_LABELS else codes[role][("npr", 0)]
             drawn = [_np(m.draw(geo(m, t, maps_t[t]), code, maps_t[t])) for t in times]
             per = M.frame_flickers(drawn, motions)
+            fidelity = M.reconstruction_errors(
+                torch.from_numpy(np.stack(drawn))[:, None],
+                torch.from_numpy(np.stack(npr_seq))[:, None],
+                cfg,
+                vgg,
+            )
             temporal[title][role] = {
                 "mean": _mean(per),
                 "per_frame": per,
                 "ink": float(np.mean([d.mean() for d in drawn])),
+                "fidelity": fidelity,  # against the per-frame NPR drawings of the style
             }
             series[f"{role} {spec}"] = (xs, per)
             strip_rows.append(drawn)
@@ -851,19 +858,23 @@ def _markdown(r: dict, roles: list[str]) -> str:
         rows.append(
             [title, t["npr"]["mean"], t["npr"]["uncompensated"]]
             + [t[role]["mean"] for role in roles]
+            + [t[role]["fidelity"]["l1+percep"] for role in roles]
             + [t[role]["ink"] for role in roles]
         )
     add(
         _table(
             ["style", "NPR per frame", "NPR, no motion compensation"]
             + [f"{role}" for role in roles]
+            + [f"L1+P vs NPR ({role})" for role in roles]
             + [f"ink ({role})" for role in roles],
             rows,
         )
     )
     add(
         "\nThe uncompensated column is the NPR flicker without warping: the part of the frame "
-        "difference that is the mesh's own motion, which the warp removes.\n"
+        "difference that is the mesh's own motion, which the warp removes. Read flicker with "
+        "fidelity (L1+P against the per-frame NPR drawings of the style): a blurry or static "
+        "image flickers little and draws nothing right.\n"
     )
     add(f"![flicker]({r['figures']['flicker']})\n")
     add(f"![constant style]({r['figures']['temporal_strip']})\n")
