@@ -144,7 +144,10 @@ def bench_config(
     gen["gflops_torch"] = 2 * macs / (gen["torch_ms"] * 1e-3) / 1e9
     gen["gflops_cpu"] = 2 * macs / (gen["ort_cpu"] / threads * 1e-3) / 1e9
     gen["gmacs"] = macs / 1e9
-    gen["peak_fraction"] = gen["gflops"] / peak
+    # the peak of the cores in use (``peak`` is the whole machine's)
+    gen["peak_fraction"] = gen["gflops"] / (
+        peak * min(threads, os.cpu_count() or 1) / (os.cpu_count() or 1)
+    )
     size = sum(p.stat().st_size for p in bundle.iterdir() if p.is_file())
     for r in rows:
         r["bundle_mb"] = size / 1e6
@@ -187,7 +190,11 @@ def main(argv=None) -> int:
         "(cpu: process CPU ms per frame summed over threads; steadier than wall time on a shared "
         "machine)"
     )
-    print(f"\n# generator throughput (2 x MACs / time) vs fp32 peak {args.peak:.0f} GFLOP/s")
+    cores = min(args.threads, os.cpu_count() or 1)
+    print(
+        f"\n# generator throughput (2 x MACs / time) vs fp32 peak {args.peak:.0f} GFLOP/s of "
+        f"{os.cpu_count()} cores ({cores} in use)"
+    )
     for r in rows:
         if "gflops" in r:
             print(
