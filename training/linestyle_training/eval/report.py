@@ -298,6 +298,8 @@ def evaluate(
                     "projection": M.reconstruction_errors(p0, tgt, cfg, vgg),
                     "no_pyramid": M.reconstruction_errors(p1, tgt, cfg, vgg) if plain else None,
                     "pyramid": M.reconstruction_errors(p2, tgt, cfg, vgg),
+                    # what drawing nothing scores: L1 alone is near it for sparse drawings
+                    "blank": M.reconstruction_errors(torch.zeros_like(tgt), tgt, cfg, vgg),
                     "seconds": {
                         "pyramid": pyr.seconds,
                         "no_pyramid": plain.seconds if plain else None,
@@ -733,14 +735,19 @@ def _markdown(r: dict, roles: list[str]) -> str:
             e = r["embedding"][role][kind]
             ab = [x for x in e if x["no_pyramid"]]  # like with like: where the ablation ran
             rows.append(
-                [role, KIND_TITLES[kind], str(len(e)), pair(e, "projection"), pair(e, "pyramid")]
+                [role, KIND_TITLES[kind], str(len(e)), pair(e, "blank")]
+                + [pair(e, "projection"), pair(e, "pyramid")]
                 + [pair(ab, m) for m in ("projection", "no_pyramid", "pyramid")]
                 + [f"{_mean(x['seconds']['pyramid'] for x in e):.1f}"]
             )
-    header = ["model", "drawings", "n", "projection", "pyramid", "ablation: projection"]
+    header = ["model", "drawings", "n", "blank (reference)", "projection", "pyramid"]
+    header += ["ablation: projection"]
     header += ["ablation: no pyramid", "ablation: pyramid", "s / embedding"]
     add(_table(header, rows))
-    add("\n(L1 / perceptual error.)")
+    add(
+        "\n(L1 / perceptual error. *blank*: the error of an empty drawing — for sparse line "
+        "drawings L1 alone is close to it, so read L1 with P and the figure.)"
+    )
     add("")
     for role in roles:
         add(f"![embedding {role}]({r['figures'][f'embedding_{role}']})\n")
