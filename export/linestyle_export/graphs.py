@@ -284,6 +284,36 @@ BACKWARD_DECOMPOSITIONS: dict = {
 # ---------------------------------------------------------------------------------------------
 # graph modules (thin adapters over the training networks)
 # ---------------------------------------------------------------------------------------------
+class _MaxPReLU(nn.Module):
+    """``max(x, a x)``: PReLU when every slope is in [0, 1] (14 % faster GeoNet in ORT than
+    its PRelu kernel, which broadcasts the slope generically)."""
+
+    def __init__(self, weight: Tensor):
+        super().__init__()
+        self.register_buffer("weight", weight.detach().clone().reshape(1, -1, 1, 1))
+
+    def forward(self, x: Tensor) -> Tensor:
+        return torch.maximum(x, x * self.weight)
+
+
+def _export_encoder(module: nn.Module) -> nn.Module:
+    """A copy of an encoder with each per-channel PReLU of slopes in [0, 1] as ``max(x, a x)``."""
+    import copy
+
+    module = copy.deepcopy(module)
+    for parent in module.modules():
+        for key, child in list(parent.named_children()):
+            w = getattr(child, "weight", None)
+            if (
+                isinstance(child, nn.PReLU)
+                and w is not None
+                and w.numel() > 1
+                and bool(((w >= 0) & (w <= 1)).all())
+            ):
+                setattr(parent, key, _MaxPReLU(w))
+    return module
+
+
 class GeoNetGraph(nn.Module):
     """maps (B, 6, H, W) -> g."""
 
@@ -654,10 +684,14 @@ def graph_specs(networks, config, gradient: bool = True, seed: int = 0) -> dict[
     specs: dict[str, GraphSpec] = {}
     if networks.geonet is not None:
         specs["geonet"] = GraphSpec(
-            GeoNetGraph(networks.geonet).eval(), (ex["maps"],), ["maps"], ["g"], True
+            GeoNetGraph(_export_encoder(networks.geonet)).eval(),
+            (ex["maps"],),
+            ["maps"],
+            ["g"],
+            True,
         )
     specs["stylenet"] = GraphSpec(
-        StyleNetGraph(networks.stylenet).eval(),
+        StyleNetGraph(_export_encoder(networks.stylenet)).eval(),
         (ex["drawing"], ex["maps"]),
         ["drawing", "maps"],
         ["z"],
