@@ -63,8 +63,9 @@ class _GeneratorGraph(torch.nn.Module):
         return self.nets.generate(g, z, maps, noise_mode="off")
 
 
-def ort_generator_ms(nets, cfg, threads: int, repeats: int) -> tuple[float, float, float]:
-    """(ORT median ms, torch eager median ms, max |ORT - torch|) of the generator at 1 frame."""
+def ort_generator_ms(nets, cfg, threads: int, repeats: int) -> tuple[float, float, float, float]:
+    """(ORT median wall ms, ORT median CPU ms, torch eager median wall ms, max |ORT - torch|) of
+    the generator at 1 frame."""
     import onnxruntime as ort
 
     nets = nets.eval()
@@ -105,11 +106,11 @@ def ort_generator_ms(nets, cfg, threads: int, repeats: int) -> tuple[float, floa
         names = {i.name for i in sess.get_inputs()}
         feed = {k: v.numpy() for k, v in {"g": g, "z": z, "maps": maps}.items() if k in names}
         got = sess.run(None, feed)[0]
-        ort_s, _ = _median_time(lambda: sess.run(None, feed), repeats)
+        ort_s, ort_cpu = _median_time(lambda: sess.run(None, feed), repeats)
     with torch.no_grad():
         expected = graph(g, z, maps).numpy()
         torch_s, _ = _median_time(lambda: graph(g, z, maps), repeats)
-    return ort_s * 1e3, torch_s * 1e3, float(np.abs(got - expected).max())
+    return ort_s * 1e3, ort_cpu * 1e3, torch_s * 1e3, float(np.abs(got - expected).max())
 
 
 def train_step_seconds(cfg, steps: int, device: str = "cpu") -> tuple[float, float]:
@@ -207,21 +208,21 @@ def main(argv: list[str] | None = None) -> int:
         print(size_row(name, 1 if name == "paper" else args.repeats))
 
     print(
-        f"\n| config | ORT generator ms @ res, {args.threads} threads | torch eager ms "
+        f"\n| config | ORT generator ms (cpu ms) @ res, {args.threads} threads | torch eager ms "
         "| ORT / torch | max abs diff | budget |"
     )
     print("|---|---|---|---|---|---|")
     for name in [n for n in names if n != "paper"]:
         cfg = get_config(name)
         nets = build_networks(cfg, seed=0)
-        ort_ms, torch_ms, diff = ort_generator_ms(nets, cfg, args.threads, args.repeats)
+        ort_ms, ort_cpu, torch_ms, diff = ort_generator_ms(nets, cfg, args.threads, args.repeats)
         verdict = (
             ""
             if name == "tiny"
             else ("ok" if ort_ms <= ORT_BUDGET_MS else f"OVER {ORT_BUDGET_MS:.0f} ms")
         )
         print(
-            f"| {name} | {ort_ms:.1f} @ {cfg.resolution} | {torch_ms:.1f} | "
+            f"| {name} | {ort_ms:.1f} ({ort_cpu:.1f}) @ {cfg.resolution} | {torch_ms:.1f} | "
             f"{ort_ms / torch_ms:.2f} | {diff:.1e} | {verdict} |"
         )
 

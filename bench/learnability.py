@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import signal
 import sys
 import time
 from pathlib import Path
@@ -48,7 +49,7 @@ def plot_curve(history: list[dict], path: Path, title: str) -> None:
     w, h, m = 720, 420, 50
     img = Image.new("RGB", (w, h), "white")
     d = ImageDraw.Draw(img)
-    xkey = "core_seconds" if "core_seconds" in history[0] else "seconds"
+    xkey = next(k for k in ("cpu_seconds", "core_seconds", "seconds") if k in history[0])
     t_max = max(max(r[xkey] for r in history) / 60.0, 1e-3)
     to_xy = lambda t, v: (m + (w - 2 * m) * t / t_max, h - m - (h - 2 * m) * v)  # noqa: E731
     d.rectangle([m, m, w - m, h - m], outline="black")
@@ -59,7 +60,11 @@ def plot_curve(history: list[dict], path: Path, title: str) -> None:
     for t in np.linspace(0, t_max, 6):
         x = to_xy(t, 0)[0]
         d.text((x - 10, h - m + 8), f"{t:.1f}", fill="black")
-    d.text((w / 2 - 150, h - 20), "training minutes (CPU time / threads)", fill="black")
+    d.text(
+        (w / 2 - 220, h - 20),
+        "CPU minutes in training, all threads (gate: 15 min x 2 cores = 30)",
+        fill="black",
+    )
     d.text((m, 12), title, fill="black")
     colours = [(30, 90, 200), (220, 110, 20)]
     for s, col in enumerate(colours):
@@ -91,6 +96,10 @@ def sample_sheet(task: SyntheticLineTask, nets, path: Path, count: int = 4) -> N
     write_png(path, (255 * (1.0 - np.clip(sheet, 0, 1))).astype(np.uint8))
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--out", required=True, type=Path, help="folder for curve.png, history.csv")
@@ -114,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--set", action="append", default=[], help="config override field=value")
     args = ap.parse_args(argv)
+    signal.signal(signal.SIGTERM, _interrupt)  # `kill PID` ends training and still writes results
 
     torch.set_num_threads(args.threads)
     cfg = get_config(args.config, [*LEARNABILITY_OVERRIDES, *args.set])

@@ -231,7 +231,8 @@ def train_synthetic(
     A minimal stand-in for the real training loop (issue 8), with the same per-step calls:
     :func:`~linestyle_training.losses.generator_losses` then, when active,
     :func:`~linestyle_training.losses.discriminator_losses`, Adam with ``config.lr`` / ``betas``.
-    Returns the evaluation history (one dict per evaluation: step, seconds, losses, metrics of
+    Ctrl-C (KeyboardInterrupt) ends training early and still returns. Returns the evaluation
+    history (one dict per evaluation: step, seconds, losses, metrics of
     :meth:`SyntheticLineTask.evaluate`) and the trained networks. Evaluation time is not counted.
     """
     import time
@@ -264,40 +265,43 @@ def train_synthetic(
         if log is not None:
             log(row)
 
-    while True:
-        progress = train_time if cpu_seconds is None else cpu_time / threads
-        if progress >= next_eval:
-            evaluate()
-            next_eval += eval_every
-        if (
-            train_time >= seconds
-            or (cpu_seconds is not None and cpu_time >= cpu_seconds)
-            or (max_steps is not None and step >= max_steps)
-        ):
-            break
-        t0, c0 = time.perf_counter(), time.process_time()
-        batch = task.batch(config.batch_size)
-        nets.discriminator.requires_grad_(False)
-        losses = generator_losses(nets, batch, config, step)
-        opt_g.zero_grad(set_to_none=True)
-        losses["total"].backward()
-        opt_g.step()
-        nets.discriminator.requires_grad_(True)
-        if discriminator_active(config, step):
-            fakes = {k: v for k, v in losses.items() if k.startswith("fake/")}
-            d_losses = discriminator_losses(nets, batch, config, step, fakes=fakes)
-            opt_d.zero_grad(set_to_none=True)
-            d_losses["total"].backward()
-            opt_d.step()
-            for k in ("adv_d", "r1"):
-                running[k] = running.get(k, 0.0) + float(d_losses[k].detach())
-        for k, v in losses.items():
-            if not k.startswith("fake/"):
-                running[k] = running.get(k, 0.0) + float(v.detach())
-        running["_n"] = running.get("_n", 0) + 1
-        step += 1
-        train_time += time.perf_counter() - t0
-        cpu_time += time.process_time() - c0
+    try:
+        while True:
+            progress = train_time if cpu_seconds is None else cpu_time / threads
+            if progress >= next_eval:
+                evaluate()
+                next_eval += eval_every
+            if (
+                train_time >= seconds
+                or (cpu_seconds is not None and cpu_time >= cpu_seconds)
+                or (max_steps is not None and step >= max_steps)
+            ):
+                break
+            t0, c0 = time.perf_counter(), time.process_time()
+            batch = task.batch(config.batch_size)
+            nets.discriminator.requires_grad_(False)
+            losses = generator_losses(nets, batch, config, step)
+            opt_g.zero_grad(set_to_none=True)
+            losses["total"].backward()
+            opt_g.step()
+            nets.discriminator.requires_grad_(True)
+            if discriminator_active(config, step):
+                fakes = {k: v for k, v in losses.items() if k.startswith("fake/")}
+                d_losses = discriminator_losses(nets, batch, config, step, fakes=fakes)
+                opt_d.zero_grad(set_to_none=True)
+                d_losses["total"].backward()
+                opt_d.step()
+                for k in ("adv_d", "r1"):
+                    running[k] = running.get(k, 0.0) + float(d_losses[k].detach())
+            for k, v in losses.items():
+                if not k.startswith("fake/"):
+                    running[k] = running.get(k, 0.0) + float(v.detach())
+            running["_n"] = running.get("_n", 0) + 1
+            step += 1
+            train_time += time.perf_counter() - t0
+            cpu_time += time.process_time() - c0
+    except KeyboardInterrupt:  # an interrupted run still returns its history
+        pass
     if history[-1]["step"] != step:
         evaluate()
     return history, nets
