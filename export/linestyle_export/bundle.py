@@ -57,20 +57,16 @@ __all__ = [
 
 MAP_CHANNELS = ("ndotv", "depth", "dwkr", "k1_pos", "k1_neg", "q1")
 
-#: used when neither the checkpoint provenance nor its dataset manifest records the normalisation:
-#: curvature channels divided by the sequence's 90th percentile of positive values, then clipped
+#: used when neither the checkpoint provenance nor its dataset manifests record the normalisation;
+#: the rule of :mod:`linestyle.maps`: curvature channels (dwkr, k1_pos, k1_neg, q1) divided by the
+#: sequence's 90th percentile of positive values and clipped to ±4, ndotv in [0, 1], depth from 1
+#: (nearest) to 0.1 (farthest), background 0
 DEFAULT_NORMALISATION: dict = {
-    "curvature_percentile": 90.0,
-    "clip": {
-        "ndotv": [-1.0, 1.0],
-        "depth": [0.0, 1.0],
-        "dwkr": [-4.0, 4.0],
-        "k1_pos": [0.0, 4.0],
-        "k1_neg": [0.0, 4.0],
-        "q1": [-4.0, 4.0],
-    },
+    "percentile": 90.0,
+    "clip": [-4.0, 4.0],
+    "curvature_channels": ["dwkr", "k1_pos", "k1_neg", "q1"],
     "depth_range": [0.1, 1.0],
-    "source": "defaults",
+    "source": "defaults (linestyle.maps)",
 }
 
 #: tensors smaller than this stay inside their graph (an external reference costs ~100 bytes)
@@ -225,11 +221,39 @@ def _git_commit() -> str | None:
 
 
 def _normalisation(provenance: Mapping) -> dict:
-    for source in (provenance, provenance.get("dataset") or {}, provenance.get("manifest") or {}):
-        if isinstance(source, Mapping) and isinstance(source.get("normalisation"), Mapping):
-            norm = dict(source["normalisation"])
-            norm.setdefault("source", "checkpoint provenance")
-            return norm
+    """The map-normalisation rule the model was trained with.
+
+    From ``provenance["normalisation"]`` if the training loop stored it, else from the
+    ``manifest.json`` of the datasets named in ``provenance["data"]`` (rule fields of the first
+    shot, per-shot scales kept for reference), else :data:`DEFAULT_NORMALISATION`.
+    """
+    rule_keys = ("percentile", "clip", "depth_range")
+    if isinstance(provenance.get("normalisation"), Mapping):
+        norm = dict(provenance["normalisation"])
+        norm.setdefault("source", "checkpoint provenance")
+        return json.loads(json.dumps(norm, default=str))
+    data = provenance.get("data") or []
+    data = [data] if isinstance(data, (str, os.PathLike)) else list(data)
+    shots: dict[str, dict] = {}
+    sources = []
+    for folder in data:
+        path = Path(str(folder)) / "manifest.json"
+        try:
+            manifest = json.loads(path.read_text())
+        except (OSError, ValueError, TypeError):
+            continue
+        for name, info in (manifest.get("shots") or {}).items():
+            norm = (info or {}).get("normalisation")
+            if isinstance(norm, Mapping) and "scales" in norm:
+                shots[str(name)] = dict(norm)
+        sources.append(str(path))
+    if shots:
+        first = next(iter(shots.values()))
+        out = dict(DEFAULT_NORMALISATION)
+        out.update({k: first[k] for k in rule_keys if k in first})
+        out["source"] = "dataset manifest " + ", ".join(sources)
+        out["training_shots"] = {n: v.get("scales") for n, v in shots.items()}
+        return json.loads(json.dumps(out, default=str))
     return json.loads(json.dumps(DEFAULT_NORMALISATION))
 
 

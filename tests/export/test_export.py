@@ -228,7 +228,8 @@ def test_bundle_layout_shared_weights_and_manifest(tiny):
     assert manifest["channels"] == ["ndotv", "depth", "dwkr", "k1_pos", "k1_neg", "q1"]
     assert manifest["embedding"]["pyramid_kernels"] == [1, 5, 9]
     assert set(manifest["graphs"]) == set(GRAPH_FILES)
-    assert manifest["normalisation"]["clip"]["dwkr"] == [-4.0, 4.0]
+    assert manifest["normalisation"]["clip"] == [-4.0, 4.0]
+    assert manifest["normalisation"]["percentile"] == 90.0
     assert manifest["provenance"]["config"]["name"] == "tiny"
     assert manifest["provenance"]["step"] == 0
     assert "default" in manifest["presets"] and manifest["pca"]["components"] > 0
@@ -465,3 +466,18 @@ def test_standin_gradient_export(tmp_path):
     (want,) = torch.autograd.grad(loss(g, z2, t), z2)
     assert math.isclose(float(value), float(loss(g, z2, t)), abs_tol=1e-5)
     assert np.linalg.norm(grad - want.numpy()) / np.linalg.norm(want.numpy()) <= GRADIENT_TOL
+
+
+def test_normalisation_from_provenance_and_dataset_manifest(tmp_path):
+    from linestyle_export.bundle import DEFAULT_NORMALISATION, _normalisation
+
+    assert _normalisation({}) == DEFAULT_NORMALISATION
+    assert _normalisation({"normalisation": {"clip": [-3, 3]}})["clip"] == [-3, 3]
+    data = tmp_path / "data"
+    data.mkdir()
+    shot = {"normalisation": {"scales": {"dwkr": 0.5}, "clip": [-2.0, 2.0], "percentile": 95.0}}
+    (data / "manifest.json").write_text(json.dumps({"shots": {"spot": shot}}))
+    norm = _normalisation({"data": [str(data), str(tmp_path / "missing")]})
+    assert norm["clip"] == [-2.0, 2.0] and norm["percentile"] == 95.0
+    assert norm["training_shots"] == {"spot": {"dwkr": 0.5}}
+    assert str(data / "manifest.json") in norm["source"]
