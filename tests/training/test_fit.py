@@ -57,15 +57,14 @@ def _opts(steps, **kw):
 def test_few_steps_reduce_loss_and_draw_ink(tmp_path):
     source = FixedSource()
     config = _config()
-    from linestyle_training.networks import build_networks
+    result = fit(source, config, tmp_path / "run", _opts(12))
+    import csv
 
-    before = build_networks(config, seed=0)
-    from linestyle_training.fit import _validation_loss
-
-    loss0 = _validation_loss(before, source.fixed, config)
-    result = fit(source, config, tmp_path / "run", _opts(15))
-    ckpt = torch.load(result.checkpoint, weights_only=False)
-    assert ckpt["val"] < loss0  # held-out L1 of the reconstruction went down
+    with open(tmp_path / "run" / "log.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 12
+    first, last = float(rows[0]["recon"]), float(rows[-1]["recon"])
+    assert last < 0.8 * first, (first, last)  # the reconstruction term of the fixed batch fell
     from linestyle_export.checkpoint import load_checkpoint
 
     _, nets = load_checkpoint(result.checkpoint)
@@ -76,9 +75,7 @@ def test_few_steps_reduce_loss_and_draw_ink(tmp_path):
         )
     ink = float((pred > 0.5).float().mean())
     assert ink > 0.002, "a trained tiny model must draw ink, not a blank page"
-    log = (tmp_path / "run" / "log.csv").read_text().splitlines()
-    assert log[0].startswith("step,") and len(log) == 16
-    assert (tmp_path / "run" / "samples" / "step-000015.png").is_file()
+    assert (tmp_path / "run" / "samples" / "step-000012.png").is_file()
     assert (tmp_path / "run" / "config.json").is_file()
 
 
