@@ -25,7 +25,11 @@ The presets
     resolution, and an ink-aware reconstruction (class-balanced BCE + Dice on logits) because the
     paper's pixel terms prefer a blank drawing (L_recon + L_sparsity = 1 on every ink pixel
     whatever the output is). The sparsity weight is small and ramps in after ink appears; the
-    adversarial term starts later.
+    adversarial term starts later; L_interp / L_stroke run every 4th step (lazy, like R1).
+    StyleNet pools shallow local geometry features by the ink ("ink-pooled") and the intrinsic
+    loss is taken relative to the batch's code spread ("relative"): with the paper's StyleNet and
+    eq. (7) the codes stayed dominated by the geometry, then collapsed to one code, and both
+    styles of the synthetic gate were drawn identically (bench/learnability.py).
 ``tiny``
     64², a few thousand parameters per network; for tests.
 ``lite-vanilla``
