@@ -36,14 +36,34 @@ def _checkpoint_of(source: Path) -> Path:
 
 @click.command("adapt")
 @click.argument("shot", type=click.Path(path_type=Path))
-@click.option("--from", "base", required=True, type=click.Path(path_type=Path),
-              help="Checkpoint (.pt), run folder, or a bundle exported with its checkpoint.")
-@click.option("-o", "--output", "run", required=True, type=click.Path(path_type=Path),
-              help="Folder for the shot's dataset, the fine-tuning run and the bundle.")
-@click.option("--budget", default="2h", show_default=True,
-              help="Wall-clock budget for fine-tuning (e.g. 2h, 45m, 600).")
-@click.option("--steps", default=1000, show_default=True, type=click.IntRange(1),
-              help="Fine-tuning steps at most (the paper: reasonable after 500-1k).")
+@click.option(
+    "--from",
+    "base",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="Checkpoint (.pt), run folder, or a bundle exported with its checkpoint.",
+)
+@click.option(
+    "-o",
+    "--output",
+    "run",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="Folder for the shot's dataset, the fine-tuning run and the bundle.",
+)
+@click.option(
+    "--budget",
+    default="2h",
+    show_default=True,
+    help="Wall-clock budget for fine-tuning (e.g. 2h, 45m, 600).",
+)
+@click.option(
+    "--steps",
+    default=1000,
+    show_default=True,
+    type=click.IntRange(1),
+    help="Fine-tuning steps at most (the paper: reasonable after 500-1k).",
+)
 @click.option("--frames", default=None, metavar="A:B", help="Frames of the shot to adapt to.")
 @click.option("--camera", default=None, metavar="PRIM")
 @click.option("--workers", default=1, show_default=True, type=click.IntRange(1))
@@ -77,12 +97,24 @@ def adapt_command(shot, base, run, budget, steps, frames, camera, workers, threa
     made = time.perf_counter() - started
     seconds = parse_budget(budget)
     remaining = None if seconds is None else max(60.0, seconds - made)
-    options = FitOptions(steps=steps, quiet=_quiet(), time_budget=remaining, threads=threads,
-                         device=device, checkpoint_every=max(50, steps // 4),
-                         sample_every=max(50, steps // 4))
+    options = FitOptions(
+        steps=steps,
+        quiet=_quiet(),
+        time_budget=remaining,
+        threads=threads,
+        device=device,
+        checkpoint_every=max(50, steps // 4),
+        sample_every=max(50, steps // 4),
+    )
     source = open_source([str(data)], config)
-    result = fit(source, config, run / "run", options, init_checkpoint=checkpoint,
-                 provenance={"command": "adapt", "shot": str(shot), "base": str(checkpoint)})
+    result = fit(
+        source,
+        config,
+        run / "run",
+        options,
+        init_checkpoint=checkpoint,
+        provenance={"command": "adapt", "shot": str(shot), "base": str(checkpoint)},
+    )
     best = result.best or result.checkpoint
     val = read_checkpoint(best).get("val")
     from linestyle_export.checkpoint import load_checkpoint
@@ -92,15 +124,22 @@ def adapt_command(shot, base, run, budget, steps, frames, camera, workers, threa
     write_codes(run / "codes.npz", codes)
     bundle = export_checkpoint(best, run / "bundle", presets=run / "codes.npz")
     summary = {
-        "shot": str(shot), "base": str(checkpoint), "steps": result.step,
-        "steps_per_hour": result.steps_per_hour, "dataset_seconds": made,
-        "total_seconds": time.perf_counter() - started, "validation_l1": val,
+        "shot": str(shot),
+        "base": str(checkpoint),
+        "steps": result.step,
+        "steps_per_hour": result.steps_per_hour,
+        "dataset_seconds": made,
+        "total_seconds": time.perf_counter() - started,
+        "validation_l1": val,
         "bundle": str(bundle),
     }
     (run / "adapt.json").write_text(json.dumps(summary, indent=2))
     if not _quiet():
-        click.echo(f"adapted {shot} in {summary['total_seconds'] / 60:.1f} min "
-                   f"({result.step} steps, held-out L1 {val:.4f}); bundle {bundle}", err=True)
+        click.echo(
+            f"adapted {shot} in {summary['total_seconds'] / 60:.1f} min "
+            f"({result.step} steps, held-out L1 {val:.4f}); bundle {bundle}",
+            err=True,
+        )
 
 
 command = adapt_command
