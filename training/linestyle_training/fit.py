@@ -284,6 +284,7 @@ def fit(
     log_path = run / "log.csv"
     writer = None
     log_file = None
+    tensorboard = None  # a SummaryWriter when the tensorboard package is installed, else False
     autocast = device.type == "cuda" and options.amp
     g_params = nets.generator_parameters()
     d_params = list(nets.discriminator.parameters())
@@ -354,6 +355,12 @@ def fit(
                             writer.writeheader()
                     writer.writerow(last)
                     log_file.flush()
+                    if tensorboard is None:
+                        tensorboard = _tensorboard(run)
+                    if tensorboard:
+                        for key, value in last.items():
+                            if key != "step":
+                                tensorboard.add_scalar(key, value, done)
                 if bar is not None:
                     bar.update(1)
                     bar.set_postfix({k: f"{last[k]:.3g}" for k in list(last)[1:5]})
@@ -398,6 +405,8 @@ def fit(
             bar.close()
         if log_file is not None:
             log_file.close()
+        if tensorboard:
+            tensorboard.close()
     seconds = time.perf_counter() - started
     steps_done = max(step - start_step, 0)
     best_path = run / "checkpoints" / "best.pt"
@@ -409,6 +418,16 @@ def fit(
         checkpoint=checkpoint_path,
         best=best_path if best_path.exists() else None,
     )
+
+
+def _tensorboard(run: Path):
+    """A TensorBoard writer into ``run/tb`` when tensorboard is installed (CSV logs always)."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        log.debug("tensorboard is not installed; logging to CSV only")
+        return False
+    return SummaryWriter(str(run / "tb"))
 
 
 def _architecture(config: Config) -> dict:
