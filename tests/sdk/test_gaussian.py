@@ -7,7 +7,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from linestyle.gaussian import (
     blur_pyramid_kernel_sizes,
     gaussian_blur,

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import pytest
 import torch
-
 from linestyle_training.configs import get_config
 from linestyle_training.synthetic import LEARNABILITY_OVERRIDES, SyntheticLineTask, train_synthetic
 
