@@ -92,6 +92,30 @@ def torch_lbfgs(checkpoint, maps, target, z0, steps):
     )
 
 
+def before_after_figure(path, seq, model, t, target, z0, z_star) -> None:
+    """Rows: frame t-5, t, t+5. Columns: NPR of the label (the target at t: edited), G(g; z0),
+    G(g; z*). Black on white, 2× enlarged."""
+    import linestyle as ls
+    from linestyle.dataset import compose
+    from linestyle.imaging import to_uint8, write_png
+
+    rows = []
+    for tb in (t - 5, t, t + 5):
+        tb = min(max(tb, seq.time_codes[0]), seq.time_codes[-1])
+        m = ls.geometry_maps(seq, tb, size=model.size)
+        g = model.encode_geometry(m)
+        ref = target if tb == t else compose(ls.npr.layers(seq, tb, model.size), "sc1-rv1-ar1")
+        tiles = [ref, model.generate(g, z0, m.data), model.generate(g, z_star, m.data)]
+        pad = np.ones((model.size[1], 4), np.float32)
+        row = np.concatenate([x for tile in tiles for x in (1 - tile, pad)][:-1], axis=1)
+        rows.append(row)
+        rows.append(np.ones((4, row.shape[1]), np.float32))
+    image = np.concatenate(rows[:-1], axis=0)
+    write_png(path, to_uint8(np.kron(image, np.ones((2, 2), np.float32))))
+    print(f"figure {path}: rows frames {t - 5:g}, {t:g} (edited target), {t + 5:g}; columns NPR, "
+          "StyleNet z0, optimised z*")
+
+
 def main() -> None:
     import linestyle as ls
 
@@ -102,6 +126,8 @@ def main() -> None:
     p.add_argument("--frame", type=float, default=40)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--figure", type=Path, default=None,
+                   help="Also write a before/after figure (target, z0, z*, and both at frames ±5).")
     args = p.parse_args()
     bundle = args.bundle
     if bundle is None:
@@ -110,7 +136,10 @@ def main() -> None:
             default if (default / "manifest.json").is_file() else ROOT / "tests/data/tiny_model"
         )
     model = ls.load_model(bundle, threads=args.threads)
-    ckpt = args.checkpoint or Path(model.manifest.get("provenance", {}).get("checkpoint", ""))
+    named = model.manifest.get("provenance", {}).get("checkpoint", "")
+    if isinstance(named, dict):  # the checkpoint's own provenance, which names the file
+        named = named.get("checkpoint", "")
+    ckpt = args.checkpoint or Path(named or "")
     seq = ls.open_stage(args.shot)
     maps = ls.geometry_maps(seq, args.frame, size=model.size)
     target = edited_npr(seq, args.frame, model.size)
@@ -120,6 +149,8 @@ def main() -> None:
     z0 = model.encode_style(prepared, maps.data)
     ref_z, ref = model.embed(target, maps, steps=300, tolerance=0.0)
     reference = ref.final_loss
+    if args.figure is not None:
+        before_after_figure(args.figure, seq, model, args.frame, target, z0, ref_z)
     rows = []
     for name, run in [
         ("ORT gradient L-BFGS", lambda: model.embed(target, maps, steps=100)[1]),

@@ -24,6 +24,8 @@ def _checkpoint_of(source: Path) -> Path:
     if source.is_dir() and (source / "manifest.json").is_file():  # a bundle
         manifest = json.loads((source / "manifest.json").read_text())
         named = manifest.get("provenance", {}).get("checkpoint")
+        if isinstance(named, dict):  # the checkpoint's provenance, which names the file
+            named = named.get("checkpoint")
         for candidate in [source / "checkpoint.pt", Path(named) if named else None]:
             if candidate is not None and candidate.is_file():
                 return candidate
