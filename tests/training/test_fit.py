@@ -230,6 +230,6 @@ def test_adapt_end_to_end_on_a_tiny_shot(tmp_path):
 
     model = ls.load_model(tmp_path / "adapted" / "bundle")
     assert model.size == (64, 64) and {"sc0-rv0-ar0", "canny3"} <= set(model.presets)
-    missing = subprocess.run(exe[:6] + [str(tmp_path / "nope.pt"), "-o", str(tmp_path / "x")],
+    missing = subprocess.run(exe[:7] + [str(tmp_path / "nope.pt"), "-o", str(tmp_path / "x")],
                              capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert missing.returncode == 2 and "checkpoint not found" in missing.stderr
