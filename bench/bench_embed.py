@@ -24,13 +24,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def edited_npr(seq, t, size, label="sc1-rv1-ar1", remove=0.2, seed=0):
-    """The NPR drawing of ``label`` at ``t`` with ``remove`` of its strokes deleted."""
+    """The NPR drawing of ``label`` at ``t`` with ``remove`` of its polylines erased."""
     import linestyle as ls
-    from linestyle.dataset import compose
-    from linestyle.testing.edits import edit_drawing
+    from linestyle.testing.edits import edit_lines, label_lines
 
-    layers = ls.npr.layers(seq, t, size)
-    return edit_drawing(compose(layers, label), remove=remove, seed=seed)
+    lines = edit_lines(label_lines(ls.npr.extract(seq, t, size), label), remove, seed=seed)
+    return ls.npr.draw(lines, size)
 
 
 def time_to_converge(report, reference: float) -> float:
