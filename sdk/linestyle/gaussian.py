@@ -111,3 +111,11 @@ def gaussian_blur(image: np.ndarray, kernel_size: int, sigma: float | None = Non
     taps = gaussian_kernel1d(k, sigma)
     x = convolve1d(x, taps, axis=-1, mode="constant", cval=0.0)
     return convolve1d(x, taps, axis=-2, mode="constant", cval=0.0)
+
+
+def pyramid_loss(a: np.ndarray, b: np.ndarray, kernel_sizes) -> float:
+    """The embedding loss in numpy (supp. eq. 1): ``Σ_k mean |GaussSmooth_k(a) − GaussSmooth_k(b)|``
+    over the blur-pyramid kernel sizes — the same numbers as the bundle's ``embed_loss.onnx``."""
+    return float(
+        sum(np.abs(gaussian_blur(a, k) - gaussian_blur(b, k)).mean() for k in kernel_sizes)
+    )

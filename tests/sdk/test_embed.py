@@ -12,6 +12,7 @@ import pytest
 from linestyle.dataset import compose
 from linestyle.embed import prepare_drawing, stroke_width
 from linestyle.errors import DrawingError
+from linestyle.gaussian import pyramid_loss
 from linestyle.imaging import conform, read_drawing
 from linestyle.testing.edits import edit_drawing, edit_lines, label_lines
 from PIL import Image
@@ -39,15 +40,7 @@ def _npr(seq, t, size, label=LABEL):
 
 def _pyramid(model, a, b):
     """The bundle's embedding loss computed in numpy (supp. eq. 1) — an independent check."""
-    from linestyle.gaussian import gaussian_blur
-
-    kernels = model.manifest["embedding"]["pyramid_kernels"]
-    return sum(
-        float(np.abs(gaussian_blur(a, k) - gaussian_blur(b, k)).mean())
-        if k > 1
-        else float(np.abs(a - b).mean())
-        for k in kernels
-    )
+    return pyramid_loss(a, b, model.manifest["embedding"]["pyramid_kernels"])
 
 
 def test_gradient_embedding_beats_stylenet_on_edited_unseen_frames(seq, model):

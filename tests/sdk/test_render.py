@@ -226,11 +226,10 @@ def test_stage_without_camera_uses_the_automatic_camera(tmp_path, model):
 def test_keyframe_drawings_are_reproduced_at_their_keyframes(tmp_path, seq, model):
     from linestyle.cli.render import embed_keyframe_drawings
     from linestyle.dataset import compose
-    from linestyle.gaussian import gaussian_blur
+    from linestyle.gaussian import pyramid_loss
 
     def pyramid(a, b):
-        kernels = model.manifest["embedding"]["pyramid_kernels"]
-        return sum(float(np.abs(gaussian_blur(a, k) - gaussian_blur(b, k)).mean()) for k in kernels)
+        return pyramid_loss(a, b, model.manifest["embedding"]["pyramid_kernels"])
 
     drawings = {}
     for t, label in ((34.0, "sc0-rv0-ar0"), (44.0, "sc3-rv3-ar3")):
