@@ -432,3 +432,19 @@ def test_eval_rejects_a_resolution_mismatch(tiny_runs, tmp_path):
     )
     assert r.exit_code == 2
     assert "make the dataset at --size 32" in r.output
+
+
+def test_normalised_stroke_rewards_switching_strokes_over_cross_fades(cfg, vgg):
+    a, b = _lines(), _lines(offset=6)
+    # strokes switch whole: each in-between takes every pixel from one end point or the other
+    h = a.shape[1]
+    switch = [a] + [np.where(np.arange(h)[None, :] < h * t / 4, b, a) for t in (1, 2, 3)] + [b]
+    fade = [a] + [(1 - t / 4) * a + (t / 4) * b for t in (1, 2, 3)] + [b]
+    s = M.interpolation_metrics(switch, cfg, vgg)
+    f = M.interpolation_metrics(fade, cfg, vgg)
+    assert 1.0 - 1e-6 <= s["stroke_normalised"] < f["stroke_normalised"] < 2.0
+    assert s["endpoint_stroke"] == pytest.approx(f["endpoint_stroke"])
+    # a blank model: both terms and the end-point distance reduce to sqrt(eps) -> exactly 2
+    blank = M.interpolation_metrics(torch.zeros(5, 1, 64, 64), cfg, vgg)
+    assert blank["stroke_normalised"] == pytest.approx(2.0)
+    assert M.normalised_stroke(0.1, 0.0) == math.inf

@@ -15,6 +15,13 @@ Table 1 of the supplementary measures an interpolated sequence ``I'_0 … I'_n``
 triangle inequality it is >= 1, equal to 1 when every in-between lies on a perceptually straight
 path, and undefined (reported as +inf, the worst score) when the two end points are the same
 drawing — which is what a blank model produces.
+
+``L_stroke`` gets the same treatment: ``L_stroke / s(I'_0, I'_n)`` with
+``s = ‖GauSm_7 |I'_n − I'_0|‖_0.5`` the stroke distance of the end points. The square root is
+subadditive, so the ratio is >= 1; it is close to 1 when every in-between takes each pixel whole from one end
+point or the other (strokes switch, the behaviour eqs. 11-12 reward), about √2 at the middle of a
+cross-fade (more where blurred differences are near eps), and 2 for a blank model (both terms and
+``s`` reduce to √eps).
 """
 
 from __future__ import annotations
@@ -37,6 +44,7 @@ __all__ = [
     "reconstruction_errors",
     "interpolation_metrics",
     "normalised_interpolation",
+    "normalised_stroke",
     "flicker",
     "flicker_sequence",
     "frame_flickers",
@@ -96,6 +104,13 @@ def normalised_interpolation(l_interp: float, distance: float) -> float:
     return float(l_interp / distance)
 
 
+def normalised_stroke(l_stroke: float, endpoint_stroke: float) -> float:
+    """``L_stroke / s(I'_0, I'_n)`` (>= 1; 1 = strokes switch whole, 2 = blank model)."""
+    if not math.isfinite(endpoint_stroke) or endpoint_stroke <= 0.0:
+        return math.inf
+    return float(l_stroke / endpoint_stroke)
+
+
 @torch.no_grad()
 def interpolation_metrics(
     sequence, config, vgg, stroke_kernel: int | None = None, stroke_eps: float | None = None
@@ -109,7 +124,9 @@ def interpolation_metrics(
     Returns
     -------
     dict with ``sparsity``, ``interp``, ``stroke`` (Table 1), ``endpoint_distance`` (the
-    feature distance d between the end points) and ``interp_normalised`` (interp / d).
+    feature distance d between the end points), ``interp_normalised`` (interp / d),
+    ``endpoint_stroke`` (the stroke distance s between the end points) and ``stroke_normalised``
+    (stroke / s).
     """
     if isinstance(sequence, (list, tuple)):
         seq = torch.cat([as_batch(s) for s in sequence])
@@ -134,13 +151,17 @@ def interpolation_metrics(
         d1 = gaussian_blur2d((it - first).abs(), k)
         strokes.append(float(half_norm(d2, eps) + half_norm(d1, eps)))
     distance = float(feature_distance(f0, fn)[0])
+    endpoint_stroke = float(half_norm(gaussian_blur2d((last - first).abs(), k), eps))
     l_interp = float(interp.mean())
+    l_stroke = float(np.mean(strokes))
     return {
         "sparsity": float(sparsity_loss(seq)),
         "interp": l_interp,
-        "stroke": float(np.mean(strokes)),
+        "stroke": l_stroke,
         "endpoint_distance": distance,
         "interp_normalised": normalised_interpolation(l_interp, distance),
+        "endpoint_stroke": endpoint_stroke,
+        "stroke_normalised": normalised_stroke(l_stroke, endpoint_stroke),
     }
 
 

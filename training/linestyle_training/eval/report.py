@@ -793,7 +793,9 @@ def _markdown(r: dict, roles: list[str]) -> str:
         "Codes of two drawings of each kind (pyramid embedding) interpolated linearly; statistics "
         "along the sequence (end points included). `L_interp / d`: L_interp over the perceptual "
         "distance between the generated end points — >= 1, 1 = perceptually straight; ∞ when the "
-        "end points coincide (a blank or collapsed model).\n"
+        "end points coincide (a blank or collapsed model). `L_stroke / s`: L_stroke over the "
+        "stroke distance of the end points — >= 1, 1 = strokes switch whole, ≈ 1.41 mid "
+        "cross-fade, 2 = blank.\n"
     )
     rows = []
     for kind in KINDS:
@@ -808,6 +810,7 @@ def _markdown(r: dict, roles: list[str]) -> str:
                     x["stroke"],
                     x["endpoint_distance"],
                     x["interp_normalised"],
+                    x.get("stroke_normalised", math.nan),
                 ]
             )
     add(
@@ -820,6 +823,7 @@ def _markdown(r: dict, roles: list[str]) -> str:
                 "L_stroke",
                 "d(end points)",
                 "L_interp / d",
+                "L_stroke / s",
             ],
             rows,
         )
@@ -928,7 +932,13 @@ def _markdown(r: dict, roles: list[str]) -> str:
             row = [KIND_TITLES[kind]]
             for role in ("ours", "baseline"):
                 x = r["interpolation"][role][kind]
-                row += [x["sparsity"], x["interp"], x["stroke"], x["interp_normalised"]]
+                row += [
+                    x["sparsity"],
+                    x["interp"],
+                    x["stroke"],
+                    x["interp_normalised"],
+                    x.get("stroke_normalised", math.nan),
+                ]
             rows.append(row)
         add(
             _table(
@@ -936,7 +946,7 @@ def _markdown(r: dict, roles: list[str]) -> str:
                 + [
                     f"{k} ({role})"
                     for role in ("ours", "baseline")
-                    for k in ("L_sparsity", "L_interp", "L_stroke", "L_interp/d")
+                    for k in ("L_sparsity", "L_interp", "L_stroke", "L_interp/d", "L_stroke/s")
                 ],
                 rows,
             )
