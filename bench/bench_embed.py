@@ -111,8 +111,10 @@ def before_after_figure(path, seq, model, t, target, z0, z_star) -> None:
         rows.append(np.ones((4, row.shape[1]), np.float32))
     image = np.concatenate(rows[:-1], axis=0)
     write_png(path, to_uint8(np.kron(image, np.ones((2, 2), np.float32))))
-    print(f"figure {path}: rows frames {t - 5:g}, {t:g} (edited target), {t + 5:g}; columns NPR, "
-          "StyleNet z0, optimised z*")
+    print(
+        f"figure {path}: rows frames {t - 5:g}, {t:g} (edited target), {t + 5:g}; columns NPR, "
+        "StyleNet z0, optimised z*"
+    )
 
 
 def main() -> None:
@@ -125,8 +127,12 @@ def main() -> None:
     p.add_argument("--frame", type=float, default=40)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--threads", type=int, default=2)
-    p.add_argument("--figure", type=Path, default=None,
-                   help="Also write a before/after figure (target, z0, z*, and both at frames ±5).")
+    p.add_argument(
+        "--figure",
+        type=Path,
+        default=None,
+        help="Also write a before/after figure (target, z0, z*, and both at frames ±5).",
+    )
     args = p.parse_args()
     bundle = args.bundle
     if bundle is None:

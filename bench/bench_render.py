@@ -31,7 +31,9 @@ def main() -> None:
     bundle = args.bundle
     if bundle is None:
         default = ROOT / "sdk/linestyle/models/default"
-        bundle = default if (default / "manifest.json").is_file() else ROOT / "tests/data/tiny_model"
+        bundle = (
+            default if (default / "manifest.json").is_file() else ROOT / "tests/data/tiny_model"
+        )
     model = ls.load_model(bundle, threads=args.threads)
     size = model.size
     rows = []
@@ -42,8 +44,12 @@ def main() -> None:
             seq.frame(t)
         t_read = time.perf_counter() - t0
         names = sorted(model.presets)
-        keys = ls.Keyframes({seq.time_codes[0]: model.presets[names[0]],
-                             seq.time_codes[-1]: model.presets[names[-1]]})
+        keys = ls.Keyframes(
+            {
+                seq.time_codes[0]: model.presets[names[0]],
+                seq.time_codes[-1]: model.presets[names[-1]],
+            }
+        )
         stats = RenderStats()
         t_write = 0.0
         with tempfile.TemporaryDirectory() as out:
@@ -59,11 +65,18 @@ def main() -> None:
         frames = list(ls.render(seq, model, keys, size=size))
         t_replace = time.perf_counter() - r0
         n = len(seq)
-        rows.append({
-            "read": t_read / n, "maps": stats.maps / n, "geonet": stats.geonet / n,
-            "generate": stats.generate / n, "write": t_write / n, "total": total / n,
-            "replace_shot": t_replace, "frames": n,
-        })
+        rows.append(
+            {
+                "read": t_read / n,
+                "maps": stats.maps / n,
+                "geonet": stats.geonet / n,
+                "generate": stats.generate / n,
+                "write": t_write / n,
+                "total": total / n,
+                "replace_shot": t_replace,
+                "frames": n,
+            }
+        )
         assert len(frames) == n
     # peer: per-frame NPR drawing (contours + suggestive + ridges/valleys + apparent) of the same shot
     seq = ls.open_stage(args.shot)
@@ -73,8 +86,10 @@ def main() -> None:
         ls.npr.draw(ls.npr.extract(seq, t, size), size)
         npr_times.append(time.perf_counter() - a)
     med = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
-    print(f"bundle {bundle.name} ({size[0]}x{size[1]}), shot {args.shot.name}, {med['frames']:.0f} "
-          f"frames, {args.repeats} repeats, threads {args.threads}")
+    print(
+        f"bundle {bundle.name} ({size[0]}x{size[1]}), shot {args.shot.name}, {med['frames']:.0f} "
+        f"frames, {args.repeats} repeats, threads {args.threads}"
+    )
     print(f"{'stage':<28}{'s / frame':>12}")
     for k in ("read", "maps", "geonet", "generate", "write", "total"):
         print(f"{k:<28}{med[k]:>12.4f}")

@@ -27,24 +27,28 @@ def main() -> int:
     started = time.perf_counter()
     seq = ls.open_stage(SHOT)
     s = seq.summary()
-    print(f"shot      {SHOT.relative_to(ROOT)}: {s['frames']} frames at {s['fps']:g} fps, "
-          f"{s['vertices']} vertices, camera {s['camera']}")
+    print(
+        f"shot      {SHOT.relative_to(ROOT)}: {s['frames']} frames at {s['fps']:g} fps, "
+        f"{s['vertices']} vertices, camera {s['camera']}"
+    )
     try:
         model = ls.load_model()
     except ls.BundleError as exc:
         print(f"no default model in this build ({exc}); nothing rendered")
         return 1
-    print(f"model     {model.path.relative_to(ROOT) if model.path.is_relative_to(ROOT) else model.path}"
-          f" ({model.size[0]}x{model.size[1]}, z {model.z_dim})")
-    pairs = sorted(
-        (float(p.stem.rsplit("_", 1)[1]), p) for p in KEYS.glob(f"{SHOT.stem}_*.png")
+    print(
+        f"model     {model.path.relative_to(ROOT) if model.path.is_relative_to(ROOT) else model.path}"
+        f" ({model.size[0]}x{model.size[1]}, z {model.z_dim})"
     )
+    pairs = sorted((float(p.stem.rsplit("_", 1)[1]), p) for p in KEYS.glob(f"{SHOT.stem}_*.png"))
     frames_dir = OUT / "frames"
     frames_dir.mkdir(parents=True, exist_ok=True)
 
     def report(t, path, rep):
-        print(f"keyframe  {path.relative_to(ROOT)} at frame {t:g}: embedded in {rep.seconds:.1f} s "
-              f"(loss {rep.z0_loss:.3f} from StyleNet -> {rep.final_loss:.3f})")
+        print(
+            f"keyframe  {path.relative_to(ROOT)} at frame {t:g}: embedded in {rep.seconds:.1f} s "
+            f"(loss {rep.z0_loss:.3f} from StyleNet -> {rep.final_loss:.3f})"
+        )
 
     keys = embed_keyframe_drawings(seq, model, pairs, model.size, "auto", None, report)
     drawings = []

@@ -37,8 +37,10 @@ def main() -> None:
     lines_b = edit_lines(label_lines(ls.npr.extract(seq, t_b, size), args.second), 0.2, seed=3)
     edited = edit_drawing(ls.npr.draw(lines_b, size), remove=0.0, add=0.1, seed=3)
     write_drawing(out / f"{args.shot.stem}_{t_b:g}.png", edited)
-    print(f"wrote {out}/{args.shot.stem}_{t_a:g}.png ({args.first}) and "
-          f"{args.shot.stem}_{t_b:g}.png ({args.second}, edited)")
+    print(
+        f"wrote {out}/{args.shot.stem}_{t_a:g}.png ({args.first}) and "
+        f"{args.shot.stem}_{t_b:g}.png ({args.second}, edited)"
+    )
 
 
 if __name__ == "__main__":

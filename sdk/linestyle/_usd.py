@@ -26,9 +26,7 @@ def ensure_plugins() -> bool:
     if not (PLUGIN_DIR / "plugInfo.json").is_file():
         return False
     try:
-        from pxr import Plug
-
-        from pxr import Usd
+        from pxr import Plug, Usd
 
         Plug.Registry().RegisterPlugins(str(PLUGIN_DIR))
         # Registration succeeds even after pxr built its schema registry, but the schema then stays

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 import linestyle as ls
+import numpy as np
 from linestyle.model import DEFAULT_MODEL_DIR
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -19,8 +18,9 @@ def test_default_model_ships_loads_and_draws():
     assert model.size == (256, 256) and model.has_gradient and len(model.presets) >= 68
     seq = ls.open_stage(ROOT / "examples" / "shots" / "spot_turntable.usdc")
     maps = ls.geometry_maps(seq, 0, size=model.size)
-    drawing = model.generate(model.encode_geometry(maps), model.presets[model.default_preset],
-                             maps.data)
+    drawing = model.generate(
+        model.encode_geometry(maps), model.presets[model.default_preset], maps.data
+    )
     ink = drawing > 0.5
     assert 0.001 < ink.mean() < 0.2  # lines, not a blank page nor a black one
     assert ink[~maps.mask].mean() < 0.02  # and they are drawn on the shape

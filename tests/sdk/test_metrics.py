@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-
 from linestyle.metrics import fill_motion, flicker, flicker_sequence, warp
 
 

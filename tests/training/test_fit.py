@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-
 from linestyle.errors import ConfigError, OutputError
 from linestyle_training.configs import get_config
 from linestyle_training.fit import FitOptions, SyntheticSource, find_latest_checkpoint, fit
@@ -220,8 +219,22 @@ def test_adapt_end_to_end_on_a_tiny_shot(tmp_path):
 
     shot = stages.write_turntable(tmp_path / "shot.usda", frames=4)
     base = fit(SyntheticSource(64, seed=1, train_size=4), _config(), tmp_path / "base", _opts(1))
-    exe = [sys.executable, "-m", "linestyle_training.cli", "-q", "adapt", str(shot), "--from",
-           str(base.checkpoint), "-o", str(tmp_path / "adapted"), "--steps", "2", "--threads", "2"]
+    exe = [
+        sys.executable,
+        "-m",
+        "linestyle_training.cli",
+        "-q",
+        "adapt",
+        str(shot),
+        "--from",
+        str(base.checkpoint),
+        "-o",
+        str(tmp_path / "adapted"),
+        "--steps",
+        "2",
+        "--threads",
+        "2",
+    ]
     out = subprocess.run(exe, capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert out.returncode == 0, out.stderr[-3000:]
     summary = __import__("json").loads((tmp_path / "adapted" / "adapt.json").read_text())
@@ -230,6 +243,11 @@ def test_adapt_end_to_end_on_a_tiny_shot(tmp_path):
 
     model = ls.load_model(tmp_path / "adapted" / "bundle")
     assert model.size == (64, 64) and {"sc0-rv0-ar0", "canny3"} <= set(model.presets)
-    missing = subprocess.run(exe[:7] + [str(tmp_path / "nope.pt"), "-o", str(tmp_path / "x")],
-                             capture_output=True, text=True, timeout=300, cwd=ROOT)
+    missing = subprocess.run(
+        exe[:7] + [str(tmp_path / "nope.pt"), "-o", str(tmp_path / "x")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
+    )
     assert missing.returncode == 2 and "checkpoint not found" in missing.stderr
