@@ -5,7 +5,9 @@
 * gradient-free CMA-ES in the bundle's PCA subspace,
 
 on an NPR drawing of a frame with 20 % of its strokes removed. "Converged" = within 1 % of the loss
-reached after 300 iterations of the ORT L-BFGS (issue 11). Prints a table of medians over repeats.
+reached after 300 iterations of the ORT L-BFGS (issue 11); each method runs 300 iterations (CMA-ES:
+60 generations) once, and the ORT L-BFGS also runs ``--repeats`` times under the interactive
+``--budget`` (10 s), whose median loss is compared with the 300-iteration one.
 
     .venv/bin/python bench/bench_embed.py [--bundle B] [--checkpoint C] [--shot S] [--frame T]
 """
@@ -33,10 +35,28 @@ def edited_npr(seq, t, size, label="sc1-rv1-ar1", remove=0.2, seed=0):
 
 
 def time_to_converge(report, reference: float) -> float:
+    """Seconds until the best loss is within 1 % of ``reference`` (NaN if never)."""
     for loss, t in zip(report.losses, report.times, strict=False):
         if loss <= reference * 1.01:
             return t
     return float("nan")
+
+
+def evaluations_to_converge(report, reference: float) -> int:
+    """Loss evaluations until within 1 % of ``reference``, from the seconds per evaluation."""
+    t = time_to_converge(report, reference)
+    if not np.isfinite(t):
+        return -1
+    return int(round(t / (report.seconds / max(report.evaluations, 1))))
+
+
+def loss_at(report, iteration: int) -> float:
+    """Best loss after ``iteration`` iterations (entry 0 is z0)."""
+    return report.losses[min(iteration, len(report.losses) - 1)]
+
+
+def time_at(report, iteration: int) -> float:
+    return report.times[min(iteration, len(report.times) - 1)]
 
 
 def torch_lbfgs(checkpoint, maps, target, z0, steps):
@@ -76,7 +96,7 @@ def torch_lbfgs(checkpoint, maps, target, z0, steps):
         jac=True,
         method="L-BFGS-B",
         callback=cb,
-        options={"maxiter": steps, "ftol": 1e-5, "gtol": 1e-9, "maxcor": 20},
+        options={"maxiter": steps, "ftol": 0.0, "gtol": 0.0, "maxcor": 20},
     )
     return EmbedReport(
         "torch",
@@ -117,7 +137,7 @@ def before_after_figure(path, seq, model, t, target, z0, z_star) -> None:
     )
 
 
-def main() -> None:
+def main(argv=None) -> None:
     import linestyle as ls
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -126,6 +146,7 @@ def main() -> None:
     p.add_argument("--shot", type=Path, default=ROOT / "examples/shots/spot_turntable.usdc")
     p.add_argument("--frame", type=float, default=40)
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--budget", type=float, default=10.0, help="Interactive budget (s) [10].")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument(
         "--figure",
@@ -133,7 +154,7 @@ def main() -> None:
         default=None,
         help="Also write a before/after figure (target, z0, z*, and both at frames ±5).",
     )
-    args = p.parse_args()
+    args = p.parse_args(argv)
     bundle = args.bundle
     if bundle is None:
         default = ROOT / "sdk/linestyle/models/default"
@@ -156,12 +177,13 @@ def main() -> None:
     reference = ref.final_loss
     if args.figure is not None:
         before_after_figure(args.figure, seq, model, args.frame, target, z0, ref_z)
+    budget = args.budget
     rows = []
     for name, run in [
-        ("ORT gradient L-BFGS", lambda: model.embed(target, maps, steps=100)[1]),
+        ("ORT gradient L-BFGS", lambda: ref),
         (
             "torch autograd L-BFGS",
-            (lambda: torch_lbfgs(ckpt, maps, prepared, z0, 100)) if ckpt.is_file() else None,
+            (lambda: torch_lbfgs(ckpt, maps, prepared, z0, 300)) if ckpt.is_file() else None,
         ),
         (
             "gradient-free CMA-ES",
@@ -169,25 +191,68 @@ def main() -> None:
         ),
     ]:
         if run is None:
-            rows.append((name, float("nan"), float("nan"), float("nan"), "no checkpoint"))
+            rows.append((name, *[float("nan")] * 5, "no checkpoint"))
             continue
-        reps = [run() for _ in range(args.repeats)]
-        conv = statistics.median(time_to_converge(r, reference) for r in reps)
-        total = statistics.median(r.seconds for r in reps)
-        final = statistics.median(r.final_loss for r in reps)
-        rows.append((name, conv, total, final, f"{reps[0].evaluations} evals"))
+        r = run()
+        conv = time_to_converge(r, reference)
+        per_eval = 1000 * r.seconds / max(r.evaluations, 1)
+        rows.append(
+            (
+                name,
+                conv,
+                loss_at(r, 50),
+                time_at(r, 50),
+                r.final_loss,
+                per_eval,
+                f"{r.evaluations} evals in {r.seconds:.1f} s",
+            )
+        )
+    # the interactive case: what a fixed budget reaches (median over repeats)
+    at_budget = [
+        model.embed(target, maps, steps=300, tolerance=0.0, time_budget=budget)[1]
+        for _ in range(args.repeats)
+    ]
+    budget_loss = statistics.median(r.final_loss for r in at_budget)
+    budget_evals = statistics.median(r.evaluations for r in at_budget)
+    evals_needed = evaluations_to_converge(ref, reference)
     print(
         f"bundle {bundle} ({model.size[0]}x{model.size[1]}, z {model.z_dim}); shot "
-        f"{args.shot.name} frame {args.frame:g}; z0 loss {ref.z0_loss:.4f}; 300-iteration loss "
-        f"{reference:.4f}"
+        f"{args.shot.name} frame {args.frame:g} (20 % of the strokes erased); z0 loss "
+        f"{ref.z0_loss:.5f}; 300-iteration loss {reference:.5f} ({ref.evaluations} evaluations)"
     )
-    print(f"{'method':<24}{'converged s':>12}{'total s':>10}{'final loss':>12}  note")
-    for name, conv, total, final, note in rows:
-        print(f"{name:<24}{conv:>12.2f}{total:>10.2f}{final:>12.4f}  {note}")
+    print(
+        f"{'method':<24}{'converged s':>12}{'loss @50 it':>13}{'s @50 it':>10}{'final loss':>12}"
+        f"{'ms/eval':>9}  note"
+    )
+    for name, conv, l50, t50, final, per_eval, note in rows:
+        print(
+            f"{name:<24}{conv:>12.2f}{l50:>13.5f}{t50:>10.2f}{final:>12.5f}{per_eval:>9.1f}  {note}"
+        )
     ort, tch = rows[0][1], rows[1][1]
     if np.isfinite(ort) and np.isfinite(tch):
         print(f"ratio torch / ORT time to convergence: {tch / ort:.2f}")
-    print(json.dumps({"reference": reference, "rows": rows}, default=float))
+    gap = budget_loss / reference - 1.0
+    met = np.isfinite(ort) and ort <= budget
+    print(
+        f"\ntarget: converged (within 1 % of the 300-iteration loss) in <= {budget:g} s: "
+        f"{ort:.1f} s ({evals_needed} evaluations) -> {'met' if met else 'NOT met'}; "
+        f"a {budget:g}-s budget reaches {budget_loss:.5f} ({100 * gap:+.1f} % of the 300-iteration "
+        f"loss, {budget_evals:g} evaluations, median of {args.repeats}); the paper's 50 "
+        f"iterations take {rows[0][3]:.1f} s"
+    )
+    print(
+        json.dumps(
+            {
+                "reference": reference,
+                "evaluations_to_converge": evals_needed,
+                "budget": budget,
+                "budget_loss": budget_loss,
+                "rows": rows,
+                "curve": list(zip(ref.times, ref.losses, strict=False)),
+            },
+            default=float,
+        )
+    )
 
 
 if __name__ == "__main__":

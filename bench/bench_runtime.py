@@ -7,6 +7,7 @@ the fp32 peak of the machine (``--peak``, default 330 GFLOP/s: 2 AVX-512 cores).
 
     .venv/bin/python bench/bench_runtime.py                       # tiny and lite, 2 threads
     .venv/bin/python bench/bench_runtime.py --configs lite --threads 1 --repeats 30
+    .venv/bin/python bench/bench_runtime.py --configs lite --embed   # + keyframe embedding
 
 Both peers run without busy-waiting threads (ORT ``allow_spinning=0``, the runtime's default, and
 ``OMP_WAIT_POLICY=PASSIVE`` for torch, set before torch is imported): on a shared machine a spinning
@@ -164,6 +165,12 @@ def main(argv=None) -> int:
     parser.add_argument("--fresh", action="store_true", help="re-export the bundles")
     parser.add_argument("--peak", type=float, default=330.0, help="fp32 peak GFLOP/s")
     parser.add_argument("--spin", action="store_true", help="let ORT threads busy-wait")
+    parser.add_argument(
+        "--embed",
+        action="store_true",
+        help="also run bench/bench_embed.py on the default model (keyframe embedding: time to "
+        "convergence, ORT vs torch autograd vs gradient-free)",
+    )
     args = parser.parse_args(argv)
     if "torch" not in sys.modules:
         os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
@@ -211,6 +218,12 @@ def main(argv=None) -> int:
             f"{r['ort_ms']:.1f} ms wall ({r['ort_cpu'] / args.threads:.1f} ms CPU per thread), "
             f"{r['ratio']:.2f}x -> {'met' if ok else 'NOT met'}"
         )
+    if args.embed:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        import bench_embed
+
+        print("\n# keyframe embedding (bench/bench_embed.py, the default model)")
+        bench_embed.main(["--threads", str(args.threads)])
     return 0
 
 
