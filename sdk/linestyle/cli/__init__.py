@@ -116,6 +116,15 @@ renderer_option = click.option(
 )
 
 
+def output_option(help: str, dest: str | None = None):
+    """The required ``-o/--output PATH`` option (a ``pathlib.Path``), passed as ``dest`` (default
+    ``output``)."""
+    from pathlib import Path
+
+    names = ("-o", "--output") + ((dest,) if dest else ())
+    return click.option(*names, required=True, type=click.Path(path_type=Path), help=help)
+
+
 def parse_size_option(text: str) -> tuple[int, int]:
     from ..imaging import parse_size
 

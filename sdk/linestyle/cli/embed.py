@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from . import camera_option, quiet, renderer_option
+from . import camera_option, output_option, quiet, renderer_option
 
 
 @click.command("embed")
@@ -18,13 +18,7 @@ from . import camera_option, quiet, renderer_option
     type=click.Path(path_type=Path),
     help="PNG/JPEG: grayscale, RGB or RGBA; dark or opaque pixels are ink.",
 )
-@click.option(
-    "-o",
-    "--output",
-    required=True,
-    type=click.Path(path_type=Path),
-    help="Where to write the code (.npy); the reconstruction PNG goes beside it.",
-)
+@output_option("Where to write the code (.npy); the reconstruction PNG goes beside it.")
 @click.option(
     "--model",
     "model_path",

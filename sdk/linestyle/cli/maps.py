@@ -10,7 +10,15 @@ from pathlib import Path
 import click
 
 from ..errors import OutputError
-from . import camera_option, frames_option, parse_size_option, progress, quiet, renderer_option
+from . import (
+    camera_option,
+    frames_option,
+    output_option,
+    parse_size_option,
+    progress,
+    quiet,
+    renderer_option,
+)
 
 log = logging.getLogger(__name__)
 
@@ -26,14 +34,7 @@ def frame_stem(t: float) -> str:
 
 @click.command("maps")
 @click.argument("stage", type=click.Path(path_type=Path))
-@click.option(
-    "-o",
-    "--output",
-    "out",
-    required=True,
-    type=click.Path(path_type=Path),
-    help="Output folder (created).",
-)
+@output_option("Output folder (created).", "out")
 @frames_option
 @click.option(
     "--step",

@@ -8,7 +8,14 @@ from pathlib import Path
 import click
 
 from ..errors import ConfigError, OutputError
-from . import camera_option, frames_option, parse_size_option, progress, renderer_option
+from . import (
+    camera_option,
+    frames_option,
+    output_option,
+    parse_size_option,
+    progress,
+    renderer_option,
+)
 
 log = logging.getLogger(__name__)
 
@@ -42,14 +49,7 @@ def parse_levels(values: tuple[str, ...]) -> dict[str, int]:
 
 @click.command("npr")
 @click.argument("stage", type=click.Path(path_type=Path))
-@click.option(
-    "-o",
-    "--output",
-    "out",
-    required=True,
-    type=click.Path(path_type=Path),
-    help="Output folder (created): npr_<frame>.png [and .svg].",
-)
+@output_option("Output folder (created): npr_<frame>.png [and .svg].", "out")
 @click.option(
     "--lines",
     default="contours,suggestive,ridges,valleys,apparent",

@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 
 from ..errors import DrawingError, OutputError
-from . import camera_option, frames_option, parse_size_option, quiet, renderer_option
+from . import camera_option, frames_option, output_option, parse_size_option, quiet, renderer_option
 
 log = logging.getLogger(__name__)
 
@@ -65,14 +65,7 @@ def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path |
 
 @click.command("render")
 @click.argument("stage", type=click.Path(path_type=Path))
-@click.option(
-    "-o",
-    "--output",
-    "out",
-    required=True,
-    type=click.Path(path_type=Path),
-    help="Output folder for the frames.",
-)
+@output_option("Output folder for the frames.", "out")
 @click.option(
     "--model",
     "model_path",

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import click
 
+from . import output_option
+
 
 @click.command("restyle")
 @click.argument("source_path", metavar="IN", type=click.Path(path_type=Path))
@@ -33,13 +35,7 @@ import click
     type=click.Choice(["knn", "nearest", "all"]),
     help="K-NN combination, the nearest training line, or all lines (Freeman 2003).",
 )
-@click.option(
-    "-o",
-    "--output",
-    required=True,
-    type=click.Path(path_type=Path),
-    help="OUT.svg or OUT.png for one drawing; a folder for a frames folder.",
-)
+@output_option("OUT.svg or OUT.png for one drawing; a folder for a frames folder.")
 @click.option(
     "--format",
     "formats",

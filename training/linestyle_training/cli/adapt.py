@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import click
+from linestyle.cli import output_option
 
 from .fit import _quiet, parse_budget
 
@@ -45,14 +46,7 @@ def _checkpoint_of(source: Path) -> Path:
     type=click.Path(path_type=Path),
     help="Checkpoint (.pt), run folder, or a bundle exported with its checkpoint.",
 )
-@click.option(
-    "-o",
-    "--output",
-    "run",
-    required=True,
-    type=click.Path(path_type=Path),
-    help="Folder for the shot's dataset, the fine-tuning run and the bundle.",
-)
+@output_option("Folder for the shot's dataset, the fine-tuning run and the bundle.", "run")
 @click.option(
     "--budget",
     default="2h",

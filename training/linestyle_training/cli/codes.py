@@ -5,18 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
+from linestyle.cli import output_option
 
 
 @click.command("codes")
 @click.argument("checkpoint", type=click.Path(path_type=Path))
 @click.argument("data", nargs=-1, required=True)
-@click.option(
-    "-o",
-    "--output",
-    required=True,
-    type=click.Path(path_type=Path),
-    help="The .npz to write (label -> codes).",
-)
+@output_option("The .npz to write (label -> codes).")
 @click.option(
     "--frames",
     "frames_per_label",

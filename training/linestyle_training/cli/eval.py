@@ -5,19 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
+from linestyle.cli import output_option
 
 
 @click.command("eval")
 @click.argument("run", type=click.Path(path_type=Path))
 @click.argument("data", nargs=-1, required=True)
-@click.option(
-    "-o",
-    "--output",
-    "out",
-    required=True,
-    type=click.Path(path_type=Path),
-    help="Report folder (report.md, results.json, PNG figures).",
-)
+@output_option("Report folder (report.md, results.json, PNG figures).", "out")
 @click.option(
     "--baseline",
     type=click.Path(path_type=Path),

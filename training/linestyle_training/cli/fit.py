@@ -7,6 +7,7 @@ import logging
 from pathlib import Path
 
 import click
+from linestyle.cli import output_option
 
 log = logging.getLogger(__name__)
 
@@ -123,14 +124,7 @@ def _quiet() -> bool:
     show_default=True,
     help="Named config: paper, lite, tiny, lite-vanilla.",
 )
-@click.option(
-    "-o",
-    "--output",
-    "run",
-    required=True,
-    type=click.Path(path_type=Path),
-    help="Run folder (checkpoints, logs, samples).",
-)
+@output_option("Run folder (checkpoints, logs, samples).", "run")
 @click.option("--resume", is_flag=True, help="Continue from the run's latest checkpoint.")
 @training_options
 def fit_command(data, config_name, run, resume, **kw):
