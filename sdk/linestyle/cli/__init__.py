@@ -12,6 +12,7 @@ import importlib
 import logging
 import pkgutil
 import sys
+from pathlib import Path
 
 import click
 
@@ -107,6 +108,13 @@ frames_option = click.option(
 size_option = click.option(
     "--size", default="256", show_default=True, metavar="N|WxH", help="Output size in pixels."
 )
+model_option = click.option(
+    "--model",
+    "model_path",
+    default=None,
+    type=click.Path(path_type=Path),
+    help="Model bundle (folder or .zip); default the bundled model.",
+)
 renderer_option = click.option(
     "--renderer",
     type=click.Choice(["auto", "gl", "embree"]),
@@ -119,8 +127,6 @@ renderer_option = click.option(
 def output_option(help: str, dest: str | None = None):
     """The required ``-o/--output PATH`` option (a ``pathlib.Path``), passed as ``dest`` (default
     ``output``)."""
-    from pathlib import Path
-
     names = ("-o", "--output") + ((dest,) if dest else ())
     return click.option(*names, required=True, type=click.Path(path_type=Path), help=help)
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from . import camera_option, output_option, quiet, renderer_option
+from . import camera_option, model_option, output_option, quiet, renderer_option
 
 
 @click.command("embed")
@@ -19,13 +19,7 @@ from . import camera_option, output_option, quiet, renderer_option
     help="PNG/JPEG: grayscale, RGB or RGBA; dark or opaque pixels are ink.",
 )
 @output_option("Where to write the code (.npy); the reconstruction PNG goes beside it.")
-@click.option(
-    "--model",
-    "model_path",
-    default=None,
-    type=click.Path(path_type=Path),
-    help="Model bundle (default: the bundled model).",
-)
+@model_option
 @camera_option
 @renderer_option
 @click.option(

@@ -9,7 +9,15 @@ from pathlib import Path
 import click
 
 from ..errors import DrawingError, OutputError
-from . import camera_option, frames_option, output_option, parse_size_option, quiet, renderer_option
+from . import (
+    camera_option,
+    frames_option,
+    model_option,
+    output_option,
+    parse_size_option,
+    quiet,
+    renderer_option,
+)
 
 log = logging.getLogger(__name__)
 
@@ -66,13 +74,7 @@ def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path |
 @click.command("render")
 @click.argument("stage", type=click.Path(path_type=Path))
 @output_option("Output folder for the frames.", "out")
-@click.option(
-    "--model",
-    "model_path",
-    default=None,
-    type=click.Path(path_type=Path),
-    help="Model bundle (folder or .zip); default the bundled model.",
-)
+@model_option
 @camera_option
 @click.option("--size", default=None, metavar="N|WxH", help="Output size (default: the model's).")
 @frames_option

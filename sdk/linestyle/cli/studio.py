@@ -7,20 +7,14 @@ from pathlib import Path
 
 import click
 
-from . import camera_option, quiet, renderer_option
+from . import camera_option, model_option, quiet, renderer_option
 
 log = logging.getLogger(__name__)
 
 
 @click.command("studio")
 @click.argument("stage", type=click.Path(path_type=Path))
-@click.option(
-    "--model",
-    "model_path",
-    default=None,
-    type=click.Path(path_type=Path),
-    help="Model bundle (folder or .zip); default the bundled model.",
-)
+@model_option
 @camera_option
 @click.option("--port", default=8765, show_default=True, type=click.IntRange(0, 65535),
               help="Port to listen on (0: any free port).")  # fmt: skip
