@@ -8,6 +8,8 @@ a traceback for these.
 
 from __future__ import annotations
 
+import re
+
 
 class LineStyleError(Exception):
     """Base class of every error caused by user input."""
@@ -45,3 +47,34 @@ class StrokeError(LineStyleError):
 
 class OutputError(LineStyleError):
     """An output path cannot be written."""
+
+
+_USD_ERROR = re.compile(r"Error in '[^']*' at line \d+ in file [^:]+ : '(.*?)'\s*$", re.S)
+_GENERIC_REASONS = ("Failed to open layer", "Cannot open layer", "Could not open")
+
+
+def usd_reason(exc: BaseException | str, limit: int = 200) -> str:
+    """USD's own reason for an error, as one line: the text of its last specific diagnostic, without
+    the C++ location prefix (``Error in '…UsdStage::Open' at line 1287 in file …``).
+
+    ``"crate file corrupt, possibly truncated"``, ``"3:20: Error parsing simple value …"``: the most
+    specific reason USD gave (the first one that is not a generic "Failed to open layer"), with the
+    file's own path removed from its front (the caller names the file).
+    """
+    text = str(exc)
+    reasons = []
+    for block in re.split(r"\n\s*(?=Error in ')", "\n" + text.strip()):
+        block = block.strip()
+        if not block:
+            continue
+        match = _USD_ERROR.match(block)
+        reasons.append(match.group(1) if match else block)
+    reasons = [" ".join(r.split()) for r in reasons if r.strip()]
+    specific = [r for r in reasons if not r.startswith(_GENERIC_REASONS)]
+    located = [r for r in specific if re.search(r":\d+:\d+: ", r)]  # the parser's line:column
+    reason = (located or specific or reasons or ["unreadable"])[0]
+    # "/path/shot.usda:3:20: Error parsing …" → "3:20: Error parsing …"
+    reason = re.sub(r"^(?:/|[A-Za-z]:\\)\S*?(?=:\d+:\d+:)", "", reason).lstrip(":").strip()
+    if len(reason) > limit:
+        reason = reason[: limit - 1] + "…"
+    return reason

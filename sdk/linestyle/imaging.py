@@ -8,6 +8,7 @@ folder and renamed, so an interrupted run never leaves a half-written output.
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import re
 import tempfile
@@ -21,6 +22,12 @@ from .errors import DrawingError, OutputError
 __all__ = [
     "atomic_write",
     "colormap",
+    "commit_temp",
+    "discard_temp",
+    "file_lock",
+    "output_error",
+    "temp_beside",
+    "write_bytes",
     "conform",
     "parse_size",
     "read_drawing",
@@ -39,32 +46,175 @@ def _read_umask() -> int:
 _UMASK = _read_umask()  # read once at import: os.umask is process-wide and not thread-safe
 
 
-@contextlib.contextmanager
-def atomic_write(path: str | os.PathLike, mode: str = "wb") -> Iterator:
-    """Open a temporary file beside ``path``; on success fsync it and rename it to ``path``.
+def output_error(path: str | os.PathLike, exc: OSError) -> OutputError:
+    """The one-line :class:`OutputError` for an ``OSError`` met while writing ``path``."""
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
+        advice = "free some space or choose another output folder"
+        what = "disk full while writing"
+    elif exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+        advice = "check the folder's permissions or choose another output folder"
+        what = "cannot write here"
+    else:
+        advice = "choose another output"
+        what = "cannot write"
+    return OutputError(f"{path}: {what} ({reason}); {advice}")
 
-    On an exception the temporary file is removed and ``path`` is left as it was.
-    """
+
+# Indirections the fault-injection tests replace (tests/hardening): every byte an output gets goes
+# through a handle from _fdopen, every temp file is made durable by _fsync.
+_fdopen = os.fdopen
+_fsync = os.fsync
+
+
+def temp_beside(path: str | os.PathLike, suffix: str = ".tmp") -> str:
+    """Create an empty temporary file in ``path``'s folder (hidden, named after it) and return its
+    name; the folder is created if needed. ``OSError`` becomes :class:`OutputError`."""
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+        os.close(fd)
     except OSError as exc:
-        raise OutputError(
-            f"{path}: cannot write here ({exc.strerror}); choose another output"
-        ) from None
+        raise output_error(path, exc) from None
+    return tmp
+
+
+def _fsync_dir(folder: Path) -> None:
     try:
-        with os.fdopen(fd, mode) as handle:
-            yield handle
-            handle.flush()
-            os.fsync(handle.fileno())
+        fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:  # a platform without directory handles: the rename is still atomic
+        return
+    try:
+        _fsync(fd)
+    except OSError as exc:
+        if exc.errno not in (errno.EINVAL, errno.ENOTSUP, errno.EBADF):
+            raise
+    finally:
+        os.close(fd)
+
+
+def commit_temp(tmp: str | os.PathLike, path: str | os.PathLike) -> None:
+    """Make a finished temporary file durable and rename it over ``path``: fsync the file, give it
+    the permissions a plain ``open()`` would, rename, fsync the folder (so the rename itself survives
+    a power cut). On failure the temporary file is removed, ``path`` is untouched and the
+    ``OSError`` becomes a one-line :class:`OutputError`."""
+    path = Path(path)
+    try:
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            _fsync(fd)
+        finally:
+            os.close(fd)
         # mkstemp creates 0600 files; give the output the permissions a plain open() would.
         os.chmod(tmp, 0o666 & ~_UMASK)
         os.replace(tmp, path)
+    except OSError as exc:
+        discard_temp(tmp)
+        raise output_error(path, exc) from None
     except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
+        discard_temp(tmp)
         raise
+    try:
+        _fsync_dir(path.parent)
+    except OSError as exc:  # the new file is in place; only its durability is in doubt
+        raise output_error(path, exc) from None
+
+
+def discard_temp(tmp: str | os.PathLike) -> None:
+    """Remove a temporary file if it is still there (never raises)."""
+    with contextlib.suppress(OSError):
+        os.unlink(tmp)
+
+
+@contextlib.contextmanager
+def atomic_write(path: str | os.PathLike, mode: str = "wb", suffix: str = ".tmp") -> Iterator:
+    """Open a temporary file beside ``path``; on success fsync it, rename it to ``path`` and fsync
+    the folder.
+
+    Every ``OSError`` (disk full, read-only folder, permission) becomes a one-line
+    :class:`~linestyle.errors.OutputError` naming ``path``; on any failure the temporary file is
+    removed and ``path`` is left exactly as it was (byte-identical, or absent). ``suffix`` names the
+    temporary file's extension (``".usda"`` where a writer picks the format by extension).
+    """
+    path = Path(path)
+    tmp = temp_beside(path, suffix)
+    try:
+        encoding = None if "b" in mode else "utf-8"
+        with _fdopen(os.open(tmp, os.O_WRONLY | os.O_TRUNC), mode, encoding=encoding) as handle:
+            yield handle
+            handle.flush()
+    except OSError as exc:
+        discard_temp(tmp)
+        raise output_error(path, exc) from None
+    except BaseException:
+        discard_temp(tmp)
+        raise
+    commit_temp(tmp, path)
+
+
+def write_bytes(path: str | os.PathLike, data: bytes | str) -> Path:
+    """Write ``data`` (bytes, or text as UTF-8) to ``path`` atomically (:func:`atomic_write`)."""
+    path = Path(path)
+    if isinstance(data, str):
+        data = data.encode("utf-8")
+    with atomic_write(path) as handle:
+        handle.write(data)
+    return path
+
+
+@contextlib.contextmanager
+def file_lock(path: str | os.PathLike) -> Iterator[None]:
+    """Hold an advisory lock for writing ``path``: other threads of this process and other
+    processes (the CLI, a studio) that lock the same path wait until it is released.
+
+    The lock file is ``.<name>.lock`` beside ``path``; it stays (removing it would race a waiter).
+    Re-entrant within one thread.
+    """
+    import threading
+
+    key = os.path.abspath(path)
+    with _LOCKS_GUARD:
+        lock = _LOCKS.setdefault(key, threading.RLock())
+    with lock:
+        depth = _LOCK_DEPTH.get(key, 0)
+        _LOCK_DEPTH[key] = depth + 1
+        try:
+            if depth:  # this thread already holds the file lock
+                yield
+                return
+            target = Path(key)
+            lock_path = target.with_name(f".{target.name}.lock")
+            try:
+                fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o666 & ~_UMASK)
+            except OSError as exc:
+                raise output_error(target, exc) from None
+            try:
+                try:
+                    import fcntl
+                except ImportError:  # Windows: the in-process lock alone
+                    fcntl = None
+                if fcntl is not None:
+                    fcntl.flock(fd, fcntl.LOCK_EX)
+                try:
+                    yield
+                finally:
+                    if fcntl is not None:
+                        fcntl.flock(fd, fcntl.LOCK_UN)
+            finally:
+                os.close(fd)
+        finally:
+            _LOCK_DEPTH[key] = depth
+
+
+def _make_lock_registry():
+    import threading
+
+    return {}, threading.Lock()
+
+
+_LOCKS, _LOCKS_GUARD = _make_lock_registry()
+_LOCK_DEPTH: dict[str, int] = {}  # only touched by the thread holding that path's RLock
 
 
 def parse_size(text: str | int | tuple[int, int]) -> tuple[int, int]:

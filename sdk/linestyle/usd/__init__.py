@@ -11,6 +11,7 @@ because the ``lineStyle:*`` attributes are read and written directly (:mod:`.sch
 
 from __future__ import annotations
 
+from .layers import layer_lock, save_layer
 from .schema import API_NAME, SCHEMA_VERSION, StyleSettings, has_api, plugin_registered
 from .sidecar import (
     SIDECAR_SUFFIX,
@@ -21,6 +22,7 @@ from .sidecar import (
     load_style,
     save_keyframes,
     shot_of,
+    sidecar_lock,
     sidecar_path,
 )
 
@@ -33,10 +35,13 @@ __all__ = [
     "find_sidecar",
     "has_api",
     "is_sidecar",
+    "layer_lock",
     "load_keyframes",
     "load_style",
     "plugin_registered",
     "save_keyframes",
+    "save_layer",
     "shot_of",
+    "sidecar_lock",
     "sidecar_path",
 ]

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import OutputError
+from .layers import save_layer
 
 __all__ = ["PLACEMENTS", "BASES", "catmull_rom_beziers", "pixels_to_camera", "write_curves"]
 
@@ -129,7 +130,7 @@ def write_curves(
 
     Returns the written path. Raises OutputError on a bad option or an unwritable path.
     """
-    from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+    from pxr import Gf, Usd, UsdGeom, Vt
 
     if placement not in PLACEMENTS:
         raise OutputError(f"{path}: placement {placement!r} is not one of {', '.join(PLACEMENTS)}")
@@ -202,31 +203,5 @@ def write_curves(
             lo = hi = np.zeros(3)
         ext_attr.Set(Vt.Vec3fArray([Gf.Vec3f(*lo.tolist()), Gf.Vec3f(*hi.tolist())]), t)
 
-    _export(stage.GetRootLayer(), path, Sdf)
+    save_layer(stage.GetRootLayer(), path)
     return path
-
-
-def _export(layer, path: Path, Sdf) -> None:
-    """Export a layer atomically: to a temporary file of the same format beside ``path``."""
-    import tempfile
-
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-        os.close(fd)
-    except OSError as exc:
-        raise OutputError(
-            f"{path}: cannot write here ({exc.strerror}); choose another output"
-        ) from None
-    try:
-        if not layer.Export(tmp):  # the format follows the (same) extension
-            raise OutputError(f"{path}: USD could not write the curves layer")
-        with open(tmp, "rb") as handle:
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise

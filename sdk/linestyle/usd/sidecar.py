@@ -25,9 +25,10 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import KeyframeError, OutputError, StageError
+from ..errors import KeyframeError, OutputError, StageError, usd_reason
 from ..keyframes import Keyframes
 from . import schema
+from .layers import layer_lock, save_layer
 
 log = logging.getLogger(__name__)
 
@@ -40,6 +41,7 @@ __all__ = [
     "load_style",
     "save_keyframes",
     "shot_of",
+    "sidecar_lock",
     "sidecar_path",
 ]
 
@@ -83,6 +85,15 @@ def sidecar_path(shot: str | os.PathLike) -> Path:
     return shot.with_name(shot.stem + SIDECAR_SUFFIX)
 
 
+def sidecar_lock(shot_or_sidecar, sidecar: str | os.PathLike | None = None):
+    """The advisory lock of a shot's sidecar (:func:`linestyle.usd.layer_lock`): hold it around a
+    read-modify-write of the keyframes so the CLI, a studio and concurrent studio requests never
+    write one sidecar at once. :func:`save_keyframes` takes it itself (it is re-entrant)."""
+    path = _path_of(shot_or_sidecar)
+    side = Path(os.fspath(sidecar)) if sidecar is not None else sidecar_path(path)
+    return layer_lock(side)
+
+
 def is_sidecar(path: str | os.PathLike) -> bool:
     """Whether ``path`` is a linestyle sidecar layer (by name, else by its layer marker)."""
     path = Path(os.fspath(path))
@@ -117,18 +128,17 @@ def _open_layer(path: Path, quiet: bool = False):
 
     try:
         layer = Sdf.Layer.Find(os.path.abspath(path))
-        if layer is not None and not layer.dirty:
-            layer.Reload()
+        if layer is not None:
+            # A dirty cached copy is a save that failed half-way: the file on disk is the truth.
+            layer.Reload(force=layer.dirty)
         if layer is None:
             layer = Sdf.Layer.FindOrOpen(os.path.abspath(path))
     except Tf.ErrorException as exc:
         if quiet:
             return None
-        lines = str(exc).strip().splitlines()
-        detail = lines[-1].strip() if lines else "unreadable"
         raise KeyframeError(
-            f"{path}: not a readable USD layer ({detail[:120]}); restore it from version control "
-            "or delete it to start again"
+            f"{path}: not a readable USD layer ({usd_reason(exc)}); restore it from version "
+            "control or delete it to start again"
         ) from None
     if layer is None and not quiet:
         raise KeyframeError(f"{path}: not a readable USD layer; restore it or delete it")
@@ -227,7 +237,7 @@ def load_style(shot_or_seq, sidecar: str | os.PathLike | None = None) -> LineSty
     try:
         stage = Usd.Stage.Open(layer, Usd.Stage.LoadNone)
     except Exception as exc:  # Tf.ErrorException: a broken sublayer chain
-        raise KeyframeError(f"{target}: cannot be composed ({str(exc).strip()[:120]})") from None
+        raise KeyframeError(f"{target}: cannot be composed ({usd_reason(exc)})") from None
     prim = schema.find_style_prim(stage)
     if prim is None:
         if found is not None:
@@ -289,8 +299,6 @@ def save_keyframes(
     ones or ``z_dim``, and a sidecar written by a newer schema version raise KeyframeError; the shot's
     files are only read.
     """
-    from pxr import Sdf, Usd
-
     if not isinstance(keyframes, Keyframes):
         raise KeyframeError(f"expected a Keyframes, got {type(keyframes).__name__}")
     shot_path, side = _shot_and_sidecar(shot, sidecar)
@@ -303,6 +311,36 @@ def save_keyframes(
     if len(keyframes):
         codes = _shot_time_codes(shot, shot_path)
         keyframes.check_range(codes[0], codes[-1], str(shot_path))
+
+    with layer_lock(side):
+        try:
+            _write_sidecar(shot, shot_path, side, keyframes, model, size, stroke_style, camera)
+        except BaseException:
+            _forget_unsaved(side)
+            raise
+    log.debug("%s: %d keyframe(s) saved", side, len(keyframes))
+    return side
+
+
+def _forget_unsaved(side: Path) -> None:
+    """After a failed save, bring the cached sidecar layer back to what is on disk (or empty it)."""
+    from pxr import Sdf, Tf
+
+    layer = Sdf.Layer.Find(os.path.abspath(side))
+    if layer is None or not layer.dirty:
+        return
+    try:
+        if side.is_file():
+            layer.Reload(force=True)
+        else:
+            layer.Clear()
+    except Tf.ErrorException:
+        pass
+
+
+def _write_sidecar(shot, shot_path, side, keyframes, model, size, stroke_style, camera) -> None:
+    """The read-modify-write of :func:`save_keyframes`, under the sidecar's lock."""
+    from pxr import Sdf, Usd
 
     shot_layer = _open_layer(shot_path)
     shot_ref = os.path.relpath(os.path.abspath(shot_path), os.path.abspath(side.parent))
@@ -364,7 +402,4 @@ def save_keyframes(
     layer_dir = Path(layer.realPath).parent
     schema.write_keyframes(prim, keyframes, layer_dir)
     schema.write_settings(prim, layer_dir, model, size, stroke_style, camera)
-    if not layer.Save():
-        raise OutputError(f"{side}: cannot be written; check the folder's permissions")
-    log.debug("%s: %d keyframe(s) saved", side, len(keyframes))
-    return side
+    save_layer(layer)
