@@ -65,8 +65,6 @@ def studio_command(
       linestyle studio examples/shots/spot_turntable.usdc --model tests/data/tiny_model
       linestyle studio shot.usdc --port 9000 --no-browser --output out/studio
     """
-    import socket
-
     try:
         import uvicorn
     except ImportError:
@@ -83,10 +81,10 @@ def studio_command(
     seq = open_stage(stage, camera=camera)
     model = load_model(model_path, threads=threads or None)
     out = output or Path.cwd() / f"{Path(stage).name.split('.')[0]}-studio"
-    if port == 0:  # pick a free port now: Host / Origin checks must know it
-        with socket.socket() as s:
-            s.bind((host, 0))
-            port = s.getsockname()[1]
+    # Bind and listen now, on the socket the server will serve: the URL is printed only once a
+    # client can connect, and port 0 resolves to the port actually held (Host / Origin checks use it).
+    sock = listening_socket(host, port)
+    port = sock.getsockname()[1]
     hosts = list(LOOPBACK_HOSTS) + list(allow_hosts)
     loopback = host in ("127.0.0.1", "localhost", "::1")
     if not loopback:
@@ -118,14 +116,46 @@ def studio_command(
         import webbrowser
 
         threading.Timer(1.0, lambda: webbrowser.open(url)).start()
-    uvicorn.run(
+    config = uvicorn.Config(
         app,
-        host=host,
-        port=port,
         log_level="warning" if quiet() else "info",
         access_log=False,  # the access log would print the token of every request
         server_header=False,
     )
+    try:
+        uvicorn.Server(config).run(sockets=[sock])
+    finally:
+        sock.close()
+
+
+def listening_socket(host: str, port: int):
+    """A TCP socket bound to ``host:port`` and already listening (port 0: any free port).
+
+    Raises OutputError in one line when the address is taken or cannot be bound.
+    """
+    import socket
+
+    from ..errors import OutputError
+
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
+    except socket.gaierror as exc:
+        raise OutputError(f"--host {host}: not an address of this machine ({exc})") from None
+    family, kind, proto, _, address = infos[0]
+    sock = socket.socket(family, kind, proto)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        if family == socket.AF_INET6:
+            sock.setsockopt(socket.IPPROTO_IPV6, socket.IPV6_V6ONLY, 1)
+        sock.bind(address)
+        sock.listen(128)
+        sock.set_inheritable(True)
+    except OSError as exc:
+        sock.close()
+        raise OutputError(
+            f"{host}:{port}: cannot listen ({exc.strerror or exc}); pick another --port (0: any)"
+        ) from None
+    return sock
 
 
 command = studio_command

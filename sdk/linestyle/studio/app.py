@@ -13,7 +13,7 @@ import mimetypes
 import os
 from pathlib import Path
 
-from ..errors import LineStyleError
+from ..errors import LineStyleError, OutputError
 from .security import (
     DEFAULT_MAX_BODY,
     LOOPBACK_HOSTS,
@@ -456,7 +456,10 @@ def create_app(
         return _json({"error": str(exc)}, status=exc.status, headers=exc.headers)
 
     async def user_error(request, exc: LineStyleError):
-        return _json({"error": str(exc)}, status=400)
+        # An output that cannot be written (disk full, read-only folder) is the server's storage,
+        # not the request: 507 Insufficient Storage, with the one-line reason.
+        status = 507 if isinstance(exc, OutputError) else 400
+        return _json({"error": str(exc)}, status=status)
 
     async def not_found(request, exc):
         from starlette.exceptions import HTTPException

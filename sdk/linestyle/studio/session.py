@@ -460,12 +460,12 @@ class StudioSession:
         """An uploaded drawing as (H, W) ink = 1 conformed to the model size (fit, never stretch).
 
         The format and the pixel dimensions are checked from the header before decoding."""
-        from ..imaging import read_drawing
+        from ..imaging import read_drawing, write_bytes
 
         decode_image(data, self.security)  # raises 400 / 413
         with tempfile.TemporaryDirectory(prefix="linestyle-studio-") as tmp:
             path = Path(tmp) / "upload.img"  # a name chosen here, never by the client
-            path.write_bytes(data)
+            write_bytes(path, data)  # disk full: OutputError → 507
             ink = read_drawing(path, size=self.size)
         if float(ink.max(initial=0.0)) < 0.05:
             raise StudioHTTPError(400, "the drawing is empty (no ink); draw some lines first")
@@ -685,32 +685,35 @@ class StudioSession:
         from ..imaging import write_drawing
         from ..keyframes import Keyframes, file_sha256
         from ..render import frame_filename
-        from ..usd import save_keyframes
+        from ..usd import save_keyframes, sidecar_lock
 
-        keys = Keyframes(z_dim=self.model.z_dim)
-        skipped, unrefined = [], []
-        with self.lock:
-            records = [self.records[t] for t in sorted(self.records)]
-        for rec in records:
-            if rec.code is None:
-                skipped.append(rec.time)
-                continue
-            if rec.stage != "refined":
-                unrefined.append(rec.time)
-            path, digest = rec.drawing_path, rec.drawing_hash
-            if rec.source == "upload" and rec.drawing is not None:
-                out = self.output_dir / "keyframes" / frame_filename(rec.time, prefix="key")
-                write_drawing(out, rec.drawing)
-                path, digest = str(out.resolve()), file_sha256(out)
-            keys.add(rec.time, rec.code, path, digest, rec.report)
-        sidecar = save_keyframes(
-            self.seq.path,
-            keys,
-            model=str(Path(self.model.path).resolve()),
-            size=self.size,
-            camera=getattr(self.seq, "camera_path", None) or None,
-            z_dim=self.model.z_dim,
-        )
+        # One writer per sidecar at a time (two studio requests, or the CLI): the drawings and the
+        # sidecar that names them are written together.
+        with sidecar_lock(self.seq.path):
+            keys = Keyframes(z_dim=self.model.z_dim)
+            skipped, unrefined = [], []
+            with self.lock:
+                records = [self.records[t] for t in sorted(self.records)]
+            for rec in records:
+                if rec.code is None:
+                    skipped.append(rec.time)
+                    continue
+                if rec.stage != "refined":
+                    unrefined.append(rec.time)
+                path, digest = rec.drawing_path, rec.drawing_hash
+                if rec.source == "upload" and rec.drawing is not None:
+                    out = self.output_dir / "keyframes" / frame_filename(rec.time, prefix="key")
+                    write_drawing(out, rec.drawing)
+                    path, digest = str(out.resolve()), file_sha256(out)
+                keys.add(rec.time, rec.code, path, digest, rec.report)
+            sidecar = save_keyframes(
+                self.seq.path,
+                keys,
+                model=str(Path(self.model.path).resolve()),
+                size=self.size,
+                camera=getattr(self.seq, "camera_path", None) or None,
+                z_dim=self.model.z_dim,
+            )
         return {
             "sidecar": str(sidecar),
             "keyframes": keys.times,
