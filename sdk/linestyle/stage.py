@@ -357,6 +357,12 @@ class Sequence:
         self.fps = fps
         self.up_axis = up_axis
         self.camera_path = camera_path
+        #: why ``camera_path`` was taken: "argument", "sidecar", "render settings", "only camera"
+        #: or "automatic" (no camera prim: an automatic camera frames the shot)
+        self.camera_source = "argument" if camera_path else "automatic"
+        #: the stage's metersPerUnit (coordinates stay in stage units; everything downstream is
+        #: scale-free, so a centimetre export draws what the metre one draws)
+        self.meters_per_unit = 1.0
         self.subdivide = subdivide
         self.warnings = warnings
         self.cache: dict = {}
@@ -439,9 +445,10 @@ class Sequence:
     def camera(self, t: float) -> Camera:
         return self.frame(t).camera
 
-    def _read_frame(self, t: float) -> Frame:
+    def _read_frame(self, t: float, strict: bool = True) -> Frame:
         from pxr import UsdGeom
 
+        camera = self._camera(t, strict)
         xform_cache = UsdGeom.XformCache(t)
         verts_list, faces_list, ranges, key_parts = [], [], [], []
         v_off = f_off = 0
@@ -486,7 +493,7 @@ class Sequence:
             time=t,
             vertices=vertices,
             faces=faces,
-            camera=self._camera(t),
+            camera=camera,
             meshes=tuple(ranges),
             topology_key=topology_key,
             rigid=rigid,
@@ -617,7 +624,11 @@ class Sequence:
         )
 
     # -- camera -------------------------------------------------------------------------------
-    def _camera(self, t: float) -> Camera:
+    def _camera(self, t: float, strict: bool = True) -> Camera:
+        if self.camera_source == "ambiguous" and strict:
+            # Several cameras and nothing chose one: raised when a frame is drawn, so that reading
+            # the time range, `linestyle info` and storing a camera setting still work.
+            raise StageError(_ambiguous_camera_message(self.stage, self.path))
         if self.camera_path is None:
             if self._auto_camera is None:
                 self._auto_camera = self._make_auto_camera()
@@ -627,8 +638,11 @@ class Sequence:
         usd_cam = UsdGeom.Camera(self.stage.GetPrimAtPath(self.camera_path))
         gf = usd_cam.GetCamera(t)
         projection = str(usd_cam.GetProjectionAttr().Get(t) or "perspective")
+        # As Gf.Frustum: scale and shear in the camera's world transform are dropped (position and an
+        # orthonormal rotation are kept); apertures and clipping range stay as authored, in world
+        # units — what DCCs that export a scaled root (centimetre shots) write.
         return Camera(
-            camera_to_world=_gf_to_numpy(gf.transform),
+            camera_to_world=_gf_to_numpy(gf.frustum.ComputeViewInverse()),
             focal_length=float(gf.focalLength),
             horizontal_aperture=float(gf.horizontalAperture),
             vertical_aperture=float(gf.verticalAperture),
@@ -696,7 +710,10 @@ class Sequence:
 
     def summary(self) -> dict:
         """What ``linestyle info`` prints: meshes, counts, frames, fps, cameras, warnings."""
-        frame = self.frame(self.time_codes[0])
+        if self.camera_source == "ambiguous":
+            frame = self._read_frame(self.time_codes[0], strict=False)
+        else:
+            frame = self.frame(self.time_codes[0])
         meshes = []
         for r in frame.meshes:
             meshes.append(
@@ -717,7 +734,10 @@ class Sequence:
             "vertices": frame.vertex_count,
             "triangles": frame.face_count,
             "cameras": _list_cameras(self.stage),
-            "camera": self.camera_path or "automatic",
+            "camera": self.camera_path
+            or ("none chosen" if self.camera_source == "ambiguous" else "automatic"),
+            "camera_source": self.camera_source,
+            "meters_per_unit": self.meters_per_unit,
             "rigid": frame.rigid is not None,
             "warnings": list(self.warnings),
         }
@@ -780,8 +800,10 @@ def open_stage(
     Parameters
     ----------
     path : the ``.usd``/``.usda``/``.usdc``/``.usdz`` file.
-    camera : prim path of a ``UsdGeom.Camera``; default the stage's only camera, else an automatic
-        camera that frames the bounding box of every frame.
+    camera : prim path of a ``UsdGeom.Camera``; default the shot's line-style camera setting, else
+        the stage's render-settings camera, else its only camera, else (no camera) an automatic
+        camera that frames the bounding box of every frame; several cameras and none chosen is a
+        :class:`StageError` listing them. ``seq.camera_path`` / ``seq.camera_source`` say which and why.
     prim : read only meshes under this prim path (default: the whole stage).
     subdivide : Loop-subdivision steps applied after triangulation (for Catmull-Clark cages, which
         are flagged with a warning when this is 0).
@@ -861,37 +883,124 @@ def open_stage(
         warnings.append(msg)
         log.warning("%s: %s", path, msg)
 
-    camera_path = _resolve_camera(stage, path, camera)
+    camera_path, camera_source = _resolve_camera(stage, path, camera)
     time_codes = _time_codes(stage, path, sources)
     fps = float(stage.GetFramesPerSecond() or stage.GetTimeCodesPerSecond() or 24.0)
     up_axis = str(UsdGeom.GetStageUpAxis(stage))
     seq = Sequence(path, stage, sources, time_codes, fps, up_axis, camera_path, subdivide, warnings)
+    seq.camera_source = camera_source
+    seq.meters_per_unit = float(UsdGeom.GetStageMetersPerUnit(stage))
+    if camera_path is not None:
+        log.debug("%s: drawing through %s (%s)", path, camera_path, camera_source)
     return seq
 
 
-def _resolve_camera(stage, path: Path, camera: str | None) -> str | None:
+def _camera_prim_error(stage, path: Path, camera: str, where: str) -> str | None:
     from pxr import UsdGeom
 
+    p = stage.GetPrimAtPath(camera)
+    if not p or not p.IsValid():
+        return f"{path}: {where} names {camera}, which is not in the stage; " + _camera_hint(stage)
+    if not p.IsA(UsdGeom.Camera):
+        kind = p.GetTypeName() or "typeless prim"
+        return f"{path}: {where} names {camera}, a {kind}, not a Camera; " + _camera_hint(stage)
+    return None
+
+
+def _camera_hint(stage) -> str:
+    cameras = _list_cameras(stage)
+    if not cameras:
+        return "the stage has no camera (leave --camera out for an automatic one)"
+    return f"cameras: {', '.join(sorted(cameras))}; pass one with --camera"
+
+
+def _sidecar_camera(stage, path: Path) -> tuple[str | None, str]:
+    """The camera the shot's line-style settings name (sidecar, else the shot's own layers)."""
+    from .errors import LineStyleError
+    from .usd import schema, sidecar
+
+    try:
+        if sidecar.find_sidecar(path) is not None and not sidecar.is_sidecar(path):
+            style = sidecar.load_style(path)
+            settings = style.settings if style is not None else None
+            where = str(style.sidecar) if style is not None else ""
+        else:
+            prim = schema.find_style_prim(stage)
+            settings = schema.read_settings(prim, str(path)) if prim is not None else None
+            where = str(path)
+    except LineStyleError as exc:
+        log.warning("%s: line-style settings not read for the camera (%s)", path, exc)
+        return None, ""
+    return (settings.camera if settings is not None else None), where
+
+
+def _render_settings_camera(stage) -> tuple[str | None, str]:
+    """The camera of the stage's render settings: ``renderSettingsPrimPath``, else the only
+    ``UsdRender.Settings`` prim that names a camera."""
+    from pxr import Usd, UsdRender
+
+    settings_path = stage.GetMetadata("renderSettingsPrimPath") or ""
+    candidates = []
+    if settings_path:
+        prim = stage.GetPrimAtPath(settings_path)
+        if prim and prim.IsA(UsdRender.Settings):
+            candidates = [prim]
+    else:
+        candidates = [
+            p
+            for p in stage.Traverse(Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate))
+            if p.IsA(UsdRender.Settings)
+            and UsdRender.Settings(p).GetCameraRel().GetForwardedTargets()
+        ]
+        if len(candidates) > 1:
+            return None, ""
+    for prim in candidates:
+        targets = UsdRender.Settings(prim).GetCameraRel().GetForwardedTargets()
+        if targets:
+            return str(targets[0]), f"render settings {prim.GetPath()}"
+    return None, ""
+
+
+def _resolve_camera(stage, path: Path, camera: str | None) -> tuple[str | None, str]:
+    """Which camera a shot is drawn through, and why (``Sequence.camera_source``).
+
+    Precedence: the ``camera`` argument (CLI ``--camera``) > the shot's line-style settings
+    (sidecar ``lineStyle:camera``) > the stage's render settings (``renderSettingsPrimPath`` /
+    ``UsdRender.Settings.camera``) > the stage's only camera > none (an automatic camera). Several
+    cameras and nothing choosing one is an error that lists them: prim order is not a choice (DCC
+    exporters do not keep it from one export to the next).
+    """
     if camera is not None:
         p = stage.GetPrimAtPath(camera)
         if not p or not p.IsValid():
-            raise StageError(f"{path}: no prim at {camera}; list the cameras with `linestyle info`")
-        if not p.IsA(UsdGeom.Camera):
-            raise StageError(
-                f"{path}: {camera} is a {p.GetTypeName() or 'typeless prim'}, not a Camera; "
-                "list the cameras with `linestyle info`"
-            )
-        return camera
+            raise StageError(f"{path}: no prim at {camera}; " + _camera_hint(stage))
+        error = _camera_prim_error(stage, path, camera, "--camera")
+        if error:
+            raise StageError(error)
+        return camera, "argument"
+    chosen, where = _sidecar_camera(stage, path)
+    if chosen:
+        error = _camera_prim_error(stage, path, chosen, f"the line-style camera setting of {where}")
+        if error:
+            raise StageError(error + " (or fix the setting)")
+        return chosen, "sidecar"
+    chosen, where = _render_settings_camera(stage)
+    if chosen:
+        error = _camera_prim_error(stage, path, chosen, where)
+        if error:
+            raise StageError(error)
+        return chosen, "render settings"
     cameras = _list_cameras(stage)
     if len(cameras) == 1:
-        return cameras[0]
+        return cameras[0], "only camera"
     if len(cameras) > 1:
-        log.warning(
-            "%s: %d cameras (%s); using %s — pass --camera to choose",
-            path,
-            len(cameras),
-            ", ".join(cameras),
-            cameras[0],
-        )
-        return cameras[0]
-    return None
+        return None, "ambiguous"
+    return None, "automatic"
+
+
+def _ambiguous_camera_message(stage, path: Path) -> str:
+    cameras = sorted(_list_cameras(stage))
+    return (
+        f"{path}: {len(cameras)} cameras ({', '.join(cameras)}) and none chosen; pass one with "
+        "--camera (or store it in the shot's line-style settings or render settings)"
+    )
