@@ -1,7 +1,8 @@
 """USD stage → :class:`Sequence` of :class:`Frame` s: world-space triangle meshes and a camera per time code.
 
-The reader handles what real shots contain: time-sampled ``points``, UsdSkel characters (skinned with
-``UsdSkel.Cache`` / ``SkinningQuery.ComputeSkinnedPoints``), animated xforms, several meshes merged into
+The reader handles what real shots contain: time-sampled ``points``, UsdSkel characters (blend shapes
+with inbetweens applied with ``BlendShapeQuery``, then skinned with ``UsdSkel.Cache`` /
+``SkinningQuery.ComputeSkinnedPoints``), animated xforms, several meshes merged into
 one triangle mesh per frame (per-mesh face ranges kept), quads and n-gons (fan-triangulated),
 ``orientation = leftHanded`` and mirroring transforms (winding flipped so normals point outward), Y-up
 and Z-up stages, instance proxies, invisible prims and non-render purposes (skipped), and Catmull-Clark
@@ -221,12 +222,61 @@ class _MeshSource:
 
     path: str
     prim: object
-    skinning: object | None  # (UsdSkel.SkinningQuery, UsdSkel.SkeletonQuery, skeleton prim) or None
+    skinning: object | None  # (UsdSkel.SkinningQuery, UsdSkel.SkeletonQuery, skeleton prim,
+    #                           _BlendShapes or None) or None
     points_animated: bool
     topology_animated: bool
     left_handed: bool
     catmull_clark: bool
     topology: tuple | None = None  # cached (tri_faces, n_points, key) when topology is static
+
+
+class _BlendShapes:
+    """UsdSkel blend shapes (with inbetweens) of one skinned mesh, applied before skinning.
+
+    The weights come from the skeleton's animation (``blendShapeWeights``), are remapped to the
+    mesh's ``skel:blendShapes`` order, and split into sub-shape weights (inbetweens interpolated, as
+    ``UsdSkel.BlendShapeQuery`` defines them); point indices and offsets are read once.
+    """
+
+    def __init__(self, query, anim_query, blend_query, mapper):
+        self.anim_query = anim_query
+        self.blend_query = blend_query
+        self.mapper = mapper
+        self.point_indices = blend_query.ComputeBlendShapePointIndices()
+        self.offsets = blend_query.ComputeSubShapePointOffsets()
+        self.names = [str(n) for n in (query.GetBlendShapeOrder() or [])]
+
+    @classmethod
+    def of(cls, query, skel_query, path) -> _BlendShapes | None:
+        from pxr import UsdSkel
+
+        if not query.HasBlendShapes():
+            return None
+        anim_query = skel_query.GetAnimQuery()
+        if not anim_query or not anim_query.GetBlendShapeOrder():
+            return None  # no animation drives the shapes: the rest points are what is shown
+        blend_query = UsdSkel.BlendShapeQuery(UsdSkel.BindingAPI(query.GetPrim()))
+        if blend_query.GetNumBlendShapes() == 0:
+            return None
+        return cls(query, anim_query, blend_query, query.GetBlendShapeMapper())
+
+    def apply(self, points, t: float, stage_path, mesh_path: str) -> None:
+        """Deform ``points`` (a Vt.Vec3fArray, in place) by the shapes' weights at ``t``."""
+        weights = self.anim_query.ComputeBlendShapeWeights(t)
+        if weights is None or len(weights) == 0:
+            return
+        if self.mapper is not None and not self.mapper.IsNull() and not self.mapper.IsIdentity():
+            weights = self.mapper.Remap(weights)
+        sub_weights, shape_indices, sub_indices = self.blend_query.ComputeSubShapeWeights(weights)
+        ok = self.blend_query.ComputeDeformedPoints(
+            sub_weights, shape_indices, sub_indices, self.point_indices, self.offsets, points
+        )
+        if not ok:
+            raise StageError(
+                f"{stage_path}: UsdSkel could not apply the blend shapes of {mesh_path} at frame "
+                f"{_fmt_time(t)}; check their pointIndices and offsets"
+            )
 
 
 def _rigid_inverse(matrix: np.ndarray) -> np.ndarray:
@@ -507,7 +557,9 @@ class Sequence:
         if raw is None:
             return np.zeros((0, 3))
         if src.skinning is not None:
-            query, skel_query, skel_prim = src.skinning
+            query, skel_query, skel_prim, blend = src.skinning
+            if blend is not None:
+                blend.apply(raw, t, self.path, src.path)
             xforms = skel_query.ComputeSkinningTransforms(t)
             if not query.ComputeSkinnedPoints(xforms, raw, t):
                 raise StageError(
@@ -836,6 +888,7 @@ def open_stage(
                         query,
                         skel_query,
                         skeleton.GetPrim(),
+                        _BlendShapes.of(query, skel_query, path),
                     )
 
     sources: list[_MeshSource] = []
