@@ -13,19 +13,11 @@ Public names are imported lazily so that ``import linestyle`` stays fast and lig
 from __future__ import annotations
 
 import importlib
-import os
-import sys
 
 __version__ = "0.1.0"
 
-# pyrender/PyOpenGL pick their platform at import: headless machines need EGL (Mesa llvmpipe works).
-if (
-    not os.environ.get("DISPLAY")
-    and "PYOPENGL_PLATFORM" not in os.environ
-    and sys.platform != "darwin"
-):
-    os.environ["PYOPENGL_PLATFORM"] = "egl"
-
+# Nothing process-wide happens here (no environment variables, no logging configuration): the
+# OpenGL platform is chosen only when the SDK makes its own context (raster/gl.py).
 from . import _usd  # noqa: E402
 from .errors import (  # noqa: E402
     BundleError,

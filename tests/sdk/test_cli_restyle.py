@@ -114,6 +114,10 @@ def test_restyle_errors_are_one_line(tmp_path):
 
 class FakeModel:
     size = SIZE
+    presets = {"plain": np.zeros(4, np.float32)}
+    default_preset = "plain"
+    manifest = {"files": {"fake": "0"}}
+    path = "fake-model"
 
 
 @pytest.fixture()

@@ -55,6 +55,9 @@ class _Group(click.Group):
 def setup_logging(quiet: bool = False, verbose: bool = False) -> None:
     level = logging.WARNING if quiet else (logging.DEBUG if verbose else logging.INFO)
     logging.basicConfig(level=level, format="%(levelname)s: %(message)s", force=True)
+    # The command line owns its process: PyOpenGL's INFO note about its missing accelerator is not
+    # news to a user (the SDK itself never configures loggers).
+    logging.getLogger("OpenGL").setLevel(logging.WARNING)
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
@@ -85,11 +88,62 @@ def quiet(ctx: click.Context | None = None) -> bool:
     return False
 
 
+class LineProgress:
+    """Progress as one line per item on stderr (``label: 3/24``), for farm logs and pipes, where a
+    redrawn bar would be one unreadable line. The same interface as ``click.progressbar``."""
+
+    def __init__(self, iterable=None, label: str = "", length: int | None = None, file=None):
+        self.iterable = iterable
+        self.label = label or "progress"
+        self.length = (
+            length
+            if length is not None
+            else (len(iterable) if hasattr(iterable, "__len__") else None)
+        )
+        self.pos = 0
+        self.file = file if file is not None else sys.stderr
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return None
+
+    def update(self, n: int = 1) -> None:
+        self.pos += n
+        total = f"/{self.length}" if self.length is not None else ""
+        print(f"{self.label}: {self.pos}{total}", file=self.file, flush=True)
+
+    def __iter__(self):
+        for item in self.iterable:
+            yield item
+            self.update(1)
+
+
 def progress(iterable=None, label: str = "", length: int | None = None):
-    """A click progress bar on stderr that honours ``--quiet``."""
+    """Progress on stderr that honours ``--quiet``: a click bar on a terminal, one line per item
+    otherwise (farm logs)."""
+    if not quiet() and not sys.stderr.isatty():
+        return LineProgress(iterable, label=label, length=length, file=sys.stderr)
     return click.progressbar(
         iterable, label=label, length=length, show_pos=True, hidden=quiet(), file=sys.stderr
     )
+
+
+json_option = click.option(
+    "--json", "as_json", is_flag=True, help="Print the result as JSON on stdout."
+)
+
+
+def echo_result(text: str, data: dict | None = None, as_json: bool = False) -> None:
+    """A command's result on stdout: ``data`` as JSON with ``--json``, else ``text`` (unless
+    ``--quiet``). Progress and messages go to stderr."""
+    if as_json:
+        import json
+
+        click.echo(json.dumps(data if data is not None else {}, indent=2, default=str))
+    elif not quiet():
+        click.echo(text)
 
 
 # Options shared by many sub-commands.

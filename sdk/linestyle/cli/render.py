@@ -11,10 +11,13 @@ import click
 from ..errors import DrawingError, OutputError
 from . import (
     camera_option,
+    echo_result,
     frames_option,
+    json_option,
     model_option,
     output_option,
     parse_size_option,
+    progress,
     quiet,
     renderer_option,
 )
@@ -129,6 +132,16 @@ def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path |
     help="Also write the strokes of every frame as time-sampled USD BasisCurves (.usda).",
 )
 @click.option("--boil", is_flag=True, help="Stroke styles: no stroke identity across frames.")
+@click.option(
+    "--stroke-reset",
+    default=48,
+    show_default=True,
+    type=click.IntRange(0, None),
+    metavar="N",
+    help="Stroke styles: stroke identity restarts at keyframes and every N drawn frames (0: only "
+    "at keyframes); a farm chunk replays at most N-1 frames before its first to match one run.",
+)
+@json_option
 def render_command(
     stage,
     out,
@@ -149,6 +162,8 @@ def render_command(
     svg=False,
     usd_curves=None,
     boil=False,
+    stroke_reset=48,
+    as_json=False,
 ):
     """Render every frame of STAGE in the style of its keyframes.
 
@@ -165,13 +180,31 @@ def render_command(
       linestyle render shot.usd -o out/ --stroke-style brushy --svg --usd-curves out/lines.usda
     """
     from ..imaging import write_drawing
-    from ..model import load_model
-    from ..render import RenderStats, frame_filename, hold_times, render
+    from ..manifest import check_manifest, keyframes_digest, versions, write_manifest
+    from ..raster import Rasterizer
+    from ..render import (
+        RenderStats,
+        frame_filename,
+        hold_times,
+        model_fingerprint,
+        render,
+        resolve_keyframes,
+    )
     from ..stage import open_stage
+    from ._settings import shot_settings
 
-    seq = open_stage(stage, camera=camera)
-    model = load_model(model_path, threads=threads or None)
-    size = parse_size_option(size) if size else tuple(model.size)
+    # Precedence flag > sidecar > stage/bundle default (cli/_settings.py).
+    chosen = shot_settings(
+        stage,
+        model=model_path,
+        camera=camera,
+        size=parse_size_option(size) if size else None,
+        stroke_style=stroke_style,
+    )
+    stroke_style = chosen.stroke_style
+    seq = open_stage(stage, camera=chosen.camera)
+    model = chosen.load_model(threads=threads or None)
+    size = tuple(chosen.size) if chosen.size else tuple(model.size)
     times = seq.select(frames)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -185,6 +218,10 @@ def render_command(
     pairs = [_parse_keyframe(k) for k in keyframes]
     for t, _ in pairs:
         seq.check_time(t)
+    # One concrete backend for the whole render, the same on every host (never chosen by DISPLAY),
+    # and recorded in the manifest.
+    with Rasterizer(size, renderer) as probe_raster:
+        backend = probe_raster.backend
     keys = None
     if pairs:
 
@@ -198,10 +235,38 @@ def render_command(
                 )
 
         keys = embed_keyframe_drawings(
-            seq, model, pairs, size, renderer, out / ".linestyle-cache", report
+            seq, model, pairs, size, backend, out / ".linestyle-cache", report
         )
     if seq.camera_path is None:
         log.info("%s: no camera in the stage; using an automatic camera", stage)
+    resolved_keys = resolve_keyframes(seq, model, keys, style)
+    settings = {
+        "model": model_fingerprint(model),
+        "keyframes": keyframes_digest(resolved_keys),
+        "style": style,
+        "stroke_style": stroke_style,
+        "svg": bool(svg),
+        "boil": bool(boil) if (stroke_style or svg or usd_curves) else None,
+        "stroke_reset": int(stroke_reset) if (stroke_style or svg or usd_curves) else None,
+        "size": list(size),
+        "step": int(step),
+        "camera": seq.camera_path,
+        "transparent": bool(transparent),
+        "renderer": backend,
+        "versions": versions(),
+    }
+    changed = check_manifest(out, settings, resume)
+    if changed:
+        log.warning(
+            "%s: re-rendering with changed settings (%s); frames outside --frames keep the old "
+            "ones",
+            out,
+            ", ".join(changed),
+        )
+        import shutil
+
+        shutil.rmtree(out / ".linestyle-cache" / "strokes", ignore_errors=True)
+    write_manifest(out, settings)
 
     todo = times
     if resume:
@@ -212,31 +277,48 @@ def render_command(
     stats = RenderStats()
     start = time.perf_counter()
     written = []
+    replayed = 0
     if todo:
         holds = hold_times(seq, todo, step)
         needed = sorted(set(holds.values()))
+        strokes_on = bool(stroke_style or svg or usd_curves)
+        anchors = None
+        if strokes_on:
+            # Chunk-safe stroke identity: replay from the segment's anchor (strokes/coherence.py).
+            from ..strokes.coherence import anchor_times, replay_times
+
+            grid = sorted(set(hold_times(seq, seq.time_codes, step).values()))
+            anchors = anchor_times(grid, resolved_keys.times if not boil else (), stroke_reset)
+            needed = replay_times(needed, grid, anchors)
         frames_iter = render(
             seq,
             model,
-            keys,
+            resolved_keys,
             size=size,
             times=needed,
-            renderer=renderer,
+            renderer=backend,
             batch=batch,
             style=style,
             stats=stats,
         )
         strokes_out = None
-        if stroke_style or svg or usd_curves:
+        if strokes_on:
             from ..strokes.pipeline import RenderStrokes
 
             strokes_out = RenderStrokes(
-                seq, size, stroke_style, out if svg else None, usd_curves, boil, renderer, holds
+                seq,
+                size,
+                stroke_style,
+                out if svg else None,
+                usd_curves,
+                boil,
+                backend,
+                holds,
+                anchors=anchors,
+                store_dir=out / ".linestyle-cache" / "strokes" if usd_curves else None,
             )
             frames_iter = strokes_out.wrap(frames_iter)
-        with click.progressbar(
-            length=len(todo), label="rendering", show_pos=True, hidden=quiet()
-        ) as bar:
+        with progress(length=len(todo), label="rendering") as bar:
             for t, drawing in frames_iter:
                 for u in (u for u in todo if holds[u] == t):
                     path = out / frame_filename(u)
@@ -245,6 +327,7 @@ def render_command(
                     bar.update(1)
         if strokes_out is not None:
             strokes_out.finish(todo)
+            replayed = len(strokes_out.replayed)
     elapsed = time.perf_counter() - start
     if preview is not None:
         from ..imaging import read_drawing
@@ -252,13 +335,23 @@ def render_command(
         _write_preview(
             preview, [read_drawing(out / frame_filename(t)) for t in times], seq.fps, step
         )
-    if not quiet():
-        fps = len(written) / elapsed if elapsed > 0 and written else 0.0
-        click.echo(
-            f"wrote {len(written)} frames to {out} ({fps:.1f} frames/s)"
-            + (f"; preview {preview}" if preview else ""),
-            err=True,
-        )
+    fps = len(written) / elapsed if elapsed > 0 and written else 0.0
+    echo_result(
+        f"wrote {len(written)} frames to {out} ({fps:.1f} frames/s)"
+        + (f"; preview {preview}" if preview else ""),
+        {
+            "output": str(out),
+            "frames": [str(p) for p in written],
+            "skipped": len(times) - len(todo),
+            "replayed": replayed,
+            "seconds": round(elapsed, 3),
+            "preview": str(preview) if preview else None,
+            "usd_curves": str(usd_curves) if usd_curves else None,
+            "settings": settings,
+            "stats": stats.as_dict(),
+        },
+        as_json,
+    )
 
 
 def _write_preview(path: Path, drawings, fps: float, step: int = 1) -> None:

@@ -1,5 +1,5 @@
-"""OpenGL face-id backend: a headless EGL context (OSMesa through pyrender's platform layer) and a
-raw, single-sample framebuffer.
+"""OpenGL face-id backend: a headless EGL (or OSMesa) context of our own and a raw, single-sample
+framebuffer.
 
 pyrender's own renderer always draws into a 4× multisampled framebuffer and resolves it, which blends
 the colours of neighbouring faces on every edge pixel — a face id read back from it is wrong on edges
@@ -24,19 +24,9 @@ import numpy as np
 
 from ..errors import LineStyleError
 
-# PyOpenGL picks its platform when it is first imported: headless machines need EGL.
-if (
-    "OpenGL" not in sys.modules
-    and not os.environ.get("DISPLAY")
-    and "PYOPENGL_PLATFORM" not in os.environ
-    and sys.platform != "darwin"
-):
-    os.environ["PYOPENGL_PLATFORM"] = "egl"
+__all__ = ["GLBackend", "GLUnavailable", "gl_platform"]
 
-__all__ = ["GLBackend", "GLUnavailable"]
-
-# PyOpenGL announces at INFO level that its optional accelerator is missing; that is not news.
-logging.getLogger("OpenGL").setLevel(logging.WARNING)
+log = logging.getLogger(__name__)
 
 _VERTEX_SHADER = """
 #version 410 core
@@ -69,21 +59,48 @@ def _check_process() -> None:
         )
 
 
+def gl_platform() -> str:
+    """The PyOpenGL platform the face-id context uses: ``"egl"``, ``"osmesa"`` or another name.
+
+    PyOpenGL fixes its platform when ``OpenGL.platform`` is first imported. If the host process
+    has not imported it (nor set ``PYOPENGL_PLATFORM``), the SDK imports it with EGL chosen — the
+    same on every host, whether or not ``DISPLAY`` is set — and restores the environment at once,
+    so nothing process-wide is left changed. If the host chose first (a DCC with its own GL, or
+    ``PYOPENGL_PLATFORM=osmesa``), its choice is kept and reported.
+    """
+    if "OpenGL.platform" not in sys.modules:
+        chosen = os.environ.get("PYOPENGL_PLATFORM")
+        if chosen is None and sys.platform != "darwin":
+            os.environ["PYOPENGL_PLATFORM"] = "egl"
+            try:
+                import OpenGL.platform  # noqa: F401
+            finally:
+                os.environ.pop("PYOPENGL_PLATFORM", None)
+    import OpenGL.platform
+
+    name = type(OpenGL.platform.PLATFORM).__name__.lower()
+    if "linux" in name:  # PyOpenGL ≥ 4: one Linux platform that drives GLX or EGL at run time
+        return "egl"
+    for known in ("egl", "osmesa", "glx", "darwin", "win32", "wgl"):
+        if known in name:
+            return known
+    return name
+
+
 def _make_platform(width: int, height: int):
     global _GL_PROCESS
     _check_process()
-    platform_name = os.environ.get("PYOPENGL_PLATFORM", "")
     try:
+        platform_name = gl_platform()
         if platform_name == "osmesa":
-            from pyrender.platforms.osmesa import OSMesaPlatform
-
-            platform = OSMesaPlatform(width, height)
+            platform = _OSMesaContext(width, height)
         elif platform_name == "egl":
             platform = _EGLContext()
         else:
             raise GLUnavailable(
-                f"PyOpenGL platform is {platform_name or 'the window system'!r}; the face-id "
-                "renderer needs PYOPENGL_PLATFORM=egl (or osmesa) set before OpenGL is imported"
+                f"PyOpenGL platform is {platform_name!r} (chosen before linestyle made its "
+                "context); the face-id renderer needs PYOPENGL_PLATFORM=egl or osmesa set before "
+                "OpenGL is first imported"
             )
         platform.init_context()
     except GLUnavailable:
@@ -193,6 +210,59 @@ class _EGLContext:
             self.make_uncurrent()
             EGL.eglDestroyContext(self._display, self._context)
         self._display = self._context = None
+
+
+class _OSMesaContext:
+    """An off-screen OSMesa OpenGL 4.1 core context (Mesa's software rasteriser), for hosts that
+    set ``PYOPENGL_PLATFORM=osmesa`` (no EGL). Renders go to our own framebuffer object; the
+    OSMesa colour buffer only has to exist for ``OSMesaMakeCurrent``."""
+
+    def __init__(self, width: int, height: int):
+        self.width, self.height = int(width), int(height)
+        self._context = None
+        self._buffer = None
+
+    def init_context(self) -> None:
+        from OpenGL import GL, arrays, osmesa
+
+        attributes = arrays.GLintArray.asArray(
+            [
+                osmesa.OSMESA_FORMAT,
+                GL.GL_RGBA,
+                osmesa.OSMESA_DEPTH_BITS,
+                24,
+                osmesa.OSMESA_PROFILE,
+                osmesa.OSMESA_CORE_PROFILE,
+                osmesa.OSMESA_CONTEXT_MAJOR_VERSION,
+                4,
+                osmesa.OSMESA_CONTEXT_MINOR_VERSION,
+                1,
+                0,
+            ]
+        )
+        self._context = osmesa.OSMesaCreateContextAttribs(attributes, None)
+        if not self._context:
+            raise GLUnavailable("OSMesaCreateContextAttribs(OpenGL 4.1 core) failed")
+        self._buffer = arrays.GLubyteArray.zeros((self.height, self.width, 4))
+        self.make_current()
+
+    def make_current(self) -> None:
+        from OpenGL import GL, osmesa
+
+        if not osmesa.OSMesaMakeCurrent(
+            self._context, self._buffer, GL.GL_UNSIGNED_BYTE, self.width, self.height
+        ):
+            raise GLUnavailable("OSMesaMakeCurrent failed")
+
+    def make_uncurrent(self) -> None:
+        pass  # OSMesa has no "release"; the next make_current rebinds
+
+    def delete_context(self) -> None:
+        from OpenGL import osmesa
+
+        if self._context is not None:
+            osmesa.OSMesaDestroyContext(self._context)
+        self._context = self._buffer = None
 
 
 class GLBackend:

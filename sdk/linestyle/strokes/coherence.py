@@ -20,6 +20,15 @@ identity from frame to frame:
 
 ``boil=True`` switches all of this off (every stroke is new in every frame), for artists who want
 the hand-drawn shimmer.
+
+**Chunk-safe identity** (farm renders): identity is history, so a farm task that renders frames
+13–24 must see the same history as one run of 1–24. Tracking therefore runs in *segments* that
+start at fixed **anchor** frames of the shot (:func:`anchor_times`: the shot's first drawn frame,
+every keyframe, and every ``every``-th drawn frame); :meth:`StrokeTracker.restart` begins a segment
+with no previous strokes, and a track's id and seed depend only on (segment, order of birth in the
+segment). A chunk that starts inside a segment replays the drawn frames from the segment's anchor
+(:func:`replay_times`) without writing them, so its ids, seeds, stroke directions and style
+neighbours equal those of one run.
 """
 
 from __future__ import annotations
@@ -31,7 +40,67 @@ import numpy as np
 
 from .bspline import Stroke
 
-__all__ = ["Match", "StrokeTracker", "Track", "match_strokes", "warp_points"]
+__all__ = [
+    "Match",
+    "StrokeTracker",
+    "Track",
+    "anchor_times",
+    "match_strokes",
+    "replay_times",
+    "segment_index",
+    "warp_points",
+]
+
+
+def anchor_times(
+    drawn: Sequence[float], keyframe_times: Sequence[float] = (), every: int = 0
+) -> list[float]:
+    """The frames where stroke tracking restarts: a deterministic function of the shot alone.
+
+    Parameters
+    ----------
+    drawn : every drawn time code of the *whole shot* (with ``--step 2``, the frames on the hold
+        grid anchored on the shot), in any order
+    keyframe_times : keyframe time codes; each anchors the drawn frame that shows it (the latest
+        drawn frame at or before it)
+    every : also anchor every ``every``-th drawn frame from the first (0: only the first frame and
+        the keyframes); bounds the frames a farm chunk replays
+
+    Returns the sorted anchor times (a subset of ``drawn``; the first drawn frame is always one).
+    """
+    grid = np.unique(np.asarray(list(drawn), dtype=np.float64))
+    if grid.size == 0:
+        return []
+    anchors = {float(grid[0])}
+    for k in keyframe_times:
+        i = int(np.searchsorted(grid, float(k), side="right")) - 1
+        anchors.add(float(grid[max(i, 0)]))
+    if every and every > 0:
+        anchors.update(float(t) for t in grid[:: int(every)])
+    return sorted(anchors)
+
+
+def segment_index(t: float, anchors: Sequence[float]) -> int:
+    """Index of the tracking segment that frame ``t`` belongs to (the latest anchor ≤ t)."""
+    import bisect
+
+    return max(bisect.bisect_right(list(anchors), float(t)) - 1, 0)
+
+
+def replay_times(
+    wanted: Sequence[float], drawn: Sequence[float], anchors: Sequence[float]
+) -> list[float]:
+    """The drawn frames a chunk must process so its tracking equals one run's.
+
+    ``wanted``: the drawn frames the chunk outputs. Returns every drawn frame from the anchor of the
+    earliest wanted frame to the latest wanted frame (gaps included: a resumed run whose middle frames
+    exist still tracks through them), sorted. Frames not in ``wanted`` are tracked, not written.
+    """
+    if not len(wanted):
+        return []
+    lo, hi = min(wanted), max(wanted)
+    start = anchors[segment_index(lo, anchors)] if len(anchors) else lo
+    return sorted(float(t) for t in set(drawn) if start <= t <= hi)
 
 
 def warp_points(points: np.ndarray, motion: np.ndarray | None) -> np.ndarray:
@@ -170,8 +239,10 @@ class Track:
 
     Attributes
     ----------
-    id : track number (output strokes are named ``f"s{id}"``)
-    seed : random seed of any stochastic stylisation of this stroke (kept while it is matched)
+    id : track number within its segment, in order of birth
+    seed : random seed of any stochastic stylisation of this stroke (kept while it is matched);
+        a function of (tracker seed, segment, id) only, never of earlier segments
+    segment : the tracking segment (see the module docstring) the track was born in
     born, last : indices of the first and latest frame the stroke was seen in
     state : per-track data of later stages (style neighbours and weights of the translation)
     """
@@ -181,6 +252,13 @@ class Track:
     born: int
     last: int
     state: dict = field(default_factory=dict)
+    segment: int = 0
+
+    @property
+    def name(self) -> str:
+        """The output stroke name: ``s<id>`` in the first segment, ``s<segment>-<id>`` after
+        (unique over the shot, and the same in every farm chunk)."""
+        return f"s{self.id}" if self.segment == 0 else f"s{self.segment}-{self.id}"
 
 
 def _reorient(stroke: Stroke, reverse: bool, start_arc: float | None) -> Stroke:
@@ -231,16 +309,26 @@ class StrokeTracker:
         self.boil = bool(boil)
         self.seed = int(seed)
         self.frame_index = -1
+        self.segment = 0
         self._next_id = 0
         self._previous: list[Stroke] = []
         self._previous_tracks: list[Track] = []
         self.last_match: Match | None = None
 
+    def restart(self, segment: int) -> None:
+        """Begin tracking segment ``segment``: no previous strokes, ids counted from 0 again (named
+        ``s<segment>-<id>``), seeds from (seed, segment, id). Call it at every anchor frame."""
+        self.segment = int(segment)
+        self._next_id = 0
+        self._previous, self._previous_tracks = [], []
+        self.last_match = None
+
     def _new_track(self) -> Track:
         tid = self._next_id
         self._next_id += 1
-        seed = int(np.random.SeedSequence([self.seed, tid]).generate_state(1)[0])
-        return Track(tid, seed, self.frame_index, self.frame_index)
+        key = [self.seed, tid] if self.segment == 0 else [self.seed, self.segment, tid]
+        seed = int(np.random.SeedSequence(key).generate_state(1)[0])
+        return Track(tid, seed, self.frame_index, self.frame_index, segment=self.segment)
 
     def update(
         self, strokes: Sequence[Stroke], motion: np.ndarray | None = None
@@ -254,7 +342,7 @@ class StrokeTracker:
 
         Returns
         -------
-        strokes : the same strokes, named ``s<track id>`` (family kept), matched ones turned to
+        strokes : the same strokes, named by :attr:`Track.name` (family kept), matched ones turned to
             run like their predecessors (closed ones also rolled to the same start)
         tracks : the :class:`Track` of each stroke
         """
@@ -279,6 +367,6 @@ class StrokeTracker:
         for i, t in enumerate(tracks):
             if t is None:
                 tracks[i] = self._new_track()
-        out = [s.replace(id=f"s{t.id}") for s, t in zip(out, tracks)]
+        out = [s.replace(id=t.name) for s, t in zip(out, tracks)]
         self._previous, self._previous_tracks = out, tracks  # type: ignore[assignment]
         return out, tracks  # type: ignore[return-value]

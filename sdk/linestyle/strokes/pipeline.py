@@ -44,7 +44,7 @@ from .bspline import (
     fit_bspline,
     resample,
 )
-from .coherence import StrokeTracker, Track
+from .coherence import StrokeTracker, Track, segment_index
 from .translation import (
     DEFAULT_RCOND,
     MODES,
@@ -157,6 +157,12 @@ class Restyler:
         )
         self.tracker = StrokeTracker(radius, min_overlap, boil=boil, seed=seed)
         self.neighbour_changes = 0  # tracked pieces whose neighbours were re-chosen (diagnostics)
+
+    def restart(self, segment: int) -> None:
+        """Begin a tracking segment (:meth:`StrokeTracker.restart`): no stroke keeps identity,
+        neighbours or style offset across it. ``linestyle render`` calls it at every anchor frame,
+        so that farm chunks equal one run (see :mod:`linestyle.strokes.coherence`)."""
+        self.tracker.restart(segment)
 
     # -- one frame ---------------------------------------------------------------------------
     def drawing(self, drawing: np.ndarray, motion: np.ndarray | None = None) -> list[Stroke]:
@@ -422,6 +428,14 @@ class RenderStrokes:
     ``frame.NNNN.svg`` beside the PNGs when ``svg_dir`` is set (for every frame that holds the
     drawing, as with ``--step``), and keeps the strokes for :meth:`finish`, which writes the
     ``UsdGeomBasisCurves`` layer.
+
+    Farm chunks: tracking restarts at every time in ``anchors`` (see
+    :func:`linestyle.strokes.coherence.anchor_times`); a chunk feeds the drawn frames from its
+    segment's anchor (:func:`~linestyle.strokes.coherence.replay_times`) and, with ``holds``, only
+    the frames some output frame holds are written. With ``store_dir`` every frame's strokes are
+    also kept there (one ``.npz`` per frame) and :meth:`finish` writes the curves layer from *all*
+    the frames stored there, under a lock — so each chunk of a farm render leaves a layer with
+    every frame finished so far, and the last one leaves the same bytes as one run.
     """
 
     def __init__(
@@ -434,6 +448,8 @@ class RenderStrokes:
         boil: bool = False,
         renderer: str = "auto",
         holds: dict | None = None,
+        anchors: Sequence[float] | None = None,
+        store_dir: str | Path | None = None,
         **restyler_options,
     ):
         self.seq = seq
@@ -442,10 +458,14 @@ class RenderStrokes:
         self.svg_dir = Path(svg_dir) if svg_dir is not None else None
         self.usd_path = Path(usd_path) if usd_path is not None else None
         self.holds = holds
+        self.anchors = sorted(float(a) for a in anchors) if anchors else None
+        self.store_dir = Path(store_dir) if store_dir is not None else None
         self.restyler = Restyler(style, boil=boil, **restyler_options)
         self.motion = SequenceMotion(seq, self.size, renderer)
         self.strokes: dict[float, list[Stroke]] = {}
+        self.replayed: list[float] = []  # drawn frames tracked but not written (chunk replay)
         self._previous: float | None = None
+        self._anchor_set = set(self.anchors or ())
 
     def wrap(
         self, frames: Iterable[tuple[float, np.ndarray]]
@@ -455,12 +475,23 @@ class RenderStrokes:
         from .render import rasterise, render_svg
 
         for t, drawing in frames:
+            t = float(t)
+            if self.anchors is not None and (t in self._anchor_set or self._previous is None):
+                self.restyler.restart(segment_index(t, self.anchors))
+                self._previous = None
             mv = self.motion(self._previous, t) if self._previous is not None else None
             self._previous = t
             strokes = self.restyler.drawing(drawing, mv)
+            shown = [u for u, h in self.holds.items() if h == t] if self.holds is not None else [t]
+            if not shown:
+                self.replayed.append(t)
+                yield t, drawing
+                continue
             self.strokes[t] = strokes
+            if self.store_dir is not None:
+                for u in shown:
+                    save_frame_strokes(self.store_dir, u, strokes)
             if self.svg_dir is not None:
-                shown = [u for u, h in (self.holds or {t: t}).items() if h == t] or [t]
                 text = render_svg(strokes, self.size)
                 for u in shown:
                     with atomic_write(self.svg_dir / frame_filename(u, ext="svg"), "w") as f:
@@ -475,18 +506,14 @@ class RenderStrokes:
 
     def finish(self, times: Sequence[float] | None = None) -> Path | None:
         """Write the USD curves layer (one sample per frame of ``times``, default every frame
-        drawn); returns its path, or None without ``usd_path``."""
+        drawn; with ``store_dir``, every frame stored there); returns its path, or None without
+        ``usd_path``."""
         self.motion.close()
-        if self.usd_path is None or not self.strokes:
+        if self.usd_path is None:
             return None
         from ..usd.curves import write_curves
 
-        holds = self.holds or {t: t for t in self.strokes}
-        times = list(times) if times is not None else sorted(self.strokes)
-        frames = [
-            (u, self.strokes[holds.get(u, u)]) for u in times if holds.get(u, u) in self.strokes
-        ]
-        return write_curves(
+        write = lambda frames: write_curves(  # noqa: E731
             self.usd_path,
             frames,
             self.size,
@@ -494,3 +521,86 @@ class RenderStrokes:
             fps=self.seq.fps,
             up_axis=str(getattr(self.seq, "up_axis", "Y")),
         )
+        if self.store_dir is not None:
+            with _store_lock(self.store_dir):
+                frames = load_stored_strokes(self.store_dir)
+                return write(frames) if frames else None
+        if not self.strokes:
+            return None
+        holds = self.holds or {t: t for t in self.strokes}
+        times = list(times) if times is not None else sorted(self.strokes)
+        frames = [
+            (u, self.strokes[holds.get(u, u)]) for u in times if holds.get(u, u) in self.strokes
+        ]
+        return write(frames)
+
+
+def save_frame_strokes(folder: str | Path, t: float, strokes: Sequence[Stroke]) -> Path:
+    """Keep one frame's strokes in ``folder`` as ``frame.NNNN.npz`` (exact float64, atomically)."""
+    from ..imaging import atomic_write
+    from ..render import frame_filename
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    counts = np.array([len(s.points) for s in strokes], np.int64)
+    arrays = {
+        "time": np.float64(t),
+        "counts": counts,
+        "points": (np.concatenate([s.points for s in strokes]) if strokes else np.zeros((0, 2))),
+        "thickness": (np.concatenate([s.thickness for s in strokes]) if strokes else np.zeros(0)),
+        "ids": np.array(["" if s.id is None else s.id for s in strokes], dtype=str),
+        "has_id": np.array([s.id is not None for s in strokes], bool),
+        "families": np.array(["" if s.family is None else s.family for s in strokes], dtype=str),
+        "has_family": np.array([s.family is not None for s in strokes], bool),
+    }
+    path = folder / frame_filename(t, ext="npz")
+    with atomic_write(path) as f:
+        np.savez(f, **arrays)
+    return path
+
+
+def load_stored_strokes(folder: str | Path) -> list[tuple[float, list[Stroke]]]:
+    """Every frame kept by :func:`save_frame_strokes` in ``folder``, in time order."""
+    out = []
+    for path in sorted(Path(folder).glob("frame.*.npz")):
+        with np.load(path, allow_pickle=False) as z:
+            bounds = np.concatenate([[0], np.cumsum(z["counts"])])
+            pts, thick = z["points"], z["thickness"]
+            strokes = [
+                Stroke(
+                    pts[a:b],
+                    thick[a:b],
+                    id=str(z["ids"][i]) if z["has_id"][i] else None,
+                    family=str(z["families"][i]) if z["has_family"][i] else None,
+                )
+                for i, (a, b) in enumerate(zip(bounds[:-1], bounds[1:]))
+            ]
+            out.append((float(z["time"]), strokes))
+    return sorted(out, key=lambda item: item[0])
+
+
+class _store_lock:
+    """An exclusive lock on a stroke store (``fcntl.flock``; no-op where fcntl is missing)."""
+
+    def __init__(self, folder: Path):
+        self.path = Path(folder) / ".lock"
+        self._fd = None
+
+    def __enter__(self):
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            import fcntl
+        except ImportError:  # Windows: chunks on one machine only
+            return self
+        import os
+
+        self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        fcntl.flock(self._fd, fcntl.LOCK_EX)
+        return self
+
+    def __exit__(self, *exc):
+        if self._fd is not None:
+            import os
+
+            os.close(self._fd)  # closing releases the flock
+            self._fd = None
