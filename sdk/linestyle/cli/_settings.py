@@ -19,7 +19,7 @@ class ShotSettings:
     """Resolved settings and where each came from (``"flag"``, ``"sidecar"`` or ``"default"``)."""
 
     model: Path | None = None  # None: the bundled default model
-    camera: str | None = None  # None: the stage's camera choice
+    camera: str | None = None  # informational: open_stage applies the camera order itself
     size: tuple[int, int] | None = None  # None: the model's resolution
     stroke_style: str | None = None
     sidecar: Path | None = None  # the layer the sidecar settings were read from

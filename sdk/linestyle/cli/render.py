@@ -202,7 +202,8 @@ def render_command(
         stroke_style=stroke_style,
     )
     stroke_style = chosen.stroke_style
-    seq = open_stage(stage, camera=chosen.camera)
+    # The camera order (--camera > sidecar > render settings > only camera) is the stage's own.
+    seq = open_stage(stage, camera=camera)
     model = chosen.load_model(threads=threads or None)
     size = tuple(chosen.size) if chosen.size else tuple(model.size)
     times = seq.select(frames)
