@@ -8,7 +8,8 @@
 
 Channels, in this order (DESIGN §4):
 
-- ``ndotv``: N·V per pixel, from the interpolated vertex normal and the view vector of the pixel's
+- ``ndotv``: N·V per pixel, from the interpolated vertex normal (the mesh's authored normals where it
+  has them — hard edges split the mesh, :mod:`linestyle.stage` — else the estimated ones) and the view vector of the pixel's
   own surface point, in [0, 1]. Shading is two-sided: where the visible face turns its back to the
   camera (the inside of an open part) the normal is flipped, as a renderer would.
 - ``depth``: 1 at the nearest surface point of the sequence, falling linearly to 0.1 at the farthest,
@@ -283,6 +284,10 @@ def _raw_channels(frame, vbuf, cache: dict | None, curv=None, vq=None) -> dict:
     vq = view.quantities(frame, curv) if vq is None else vq
     per_vertex = np.empty((len(frame.vertices), 6), np.float32)
     per_vertex[:, :3] = curv.normals
+    authored = getattr(frame, "normals", None)
+    if authored is not None:  # the DCC's normals shade (N·V) where the mesh has them
+        has = np.isfinite(authored).all(axis=1)
+        per_vertex[has, :3] = authored[has]
     per_vertex[:, 3] = curv.k1
     per_vertex[:, 4] = vq.dwkr
     per_vertex[:, 5] = vq.q1

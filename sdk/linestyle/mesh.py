@@ -517,3 +517,42 @@ def dihedral_angles(
     height = np.sum((vertices[opposite] - vertices[e[:, 0]]) * n1, axis=1)
     out[ok] = np.where(height > 0, -angle, angle)
     return out
+
+
+def seams(faces: np.ndarray, weld: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Hard edges of a mesh split at normal discontinuities: edges that two faces share once the
+    split copies of each vertex are welded (``weld``), but not before.
+
+    Returns ``(edges (k, 2)`` vertex ids on face ``f``'s side, ``f (k,)``, ``g (k,))``.
+    """
+    faces = np.asarray(faces, np.int64)
+    weld = np.asarray(weld, np.int64)
+    m = len(faces)
+    fe = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    face = np.tile(np.arange(m), 3)
+    w = np.sort(weld[fe], axis=1)
+    order = np.lexsort((w[:, 1], w[:, 0]))
+    ws = w[order]
+    change = np.r_[True, (ws[1:] != ws[:-1]).any(axis=1)] if len(ws) else np.zeros(0, bool)
+    start = np.flatnonzero(change)
+    count = np.diff(np.r_[start, len(ws)])
+    pairs = start[count == 2]
+    a, b = order[pairs], order[pairs + 1]
+    differ = (np.sort(fe[a], axis=1) != np.sort(fe[b], axis=1)).any(axis=1)
+    a, b = a[differ], b[differ]
+    return fe[a], face[a], face[b]
+
+
+def signed_angles(vertices: np.ndarray, faces: np.ndarray, edges, f, g) -> np.ndarray:
+    """Signed dihedral angle (radians, convex > 0, as :func:`dihedral_angles`) between faces ``f``
+    and ``g`` along ``edges`` (ids on ``f``'s side; ``g``'s opposite corner is found by position)."""
+    vertices = np.asarray(vertices, np.float64)
+    fn = face_normals(vertices, faces)
+    n1, n2 = fn[f], fn[g]
+    cos = np.sum(n1 * n2, axis=1)
+    sin = np.linalg.norm(np.cross(n1, n2), axis=1)
+    angle = np.arctan2(sin, cos)
+    # g's centroid below f's plane means convex
+    centroid = vertices[faces[g]].mean(axis=1)
+    height = np.sum((centroid - vertices[edges[:, 0]]) * n1, axis=1)
+    return np.where(height > 0, -angle, angle)

@@ -201,6 +201,12 @@ class Frame:
     meshes: tuple[MeshRange, ...]
     topology_key: tuple
     rigid: RigidMotion | None = None
+    #: (n,3) world-space authored normals (``primvars:normals`` / ``normals``), NaN rows for meshes
+    #: without them (and skinned ones); None when no mesh has any
+    normals: np.ndarray | None = None
+    #: (n,) the welded vertex each vertex was split from at an authored normal discontinuity (hard
+    #: edge), in a numbering shared by the split copies; None when nothing was split
+    weld: np.ndarray | None = None
 
     @property
     def vertex_count(self) -> int:
@@ -277,6 +283,154 @@ class _BlendShapes:
                 f"{stage_path}: UsdSkel could not apply the blend shapes of {mesh_path} at frame "
                 f"{_fmt_time(t)}; check their pointIndices and offsets"
             )
+
+
+HARD_EDGE_DEGREES = 1.0  # corner normals of one vertex further apart than this: a hard edge
+
+
+def _authored_normals(prim, t: float):
+    """``(values (k,3) float64, interpolation)`` of ``primvars:normals`` (which wins) or ``normals``;
+    None when neither is authored."""
+    from pxr import UsdGeom
+
+    primvar = UsdGeom.PrimvarsAPI(prim).GetPrimvar("normals")
+    if primvar and primvar.HasAuthoredValue():
+        value = primvar.ComputeFlattened(t)
+        interpolation = str(primvar.GetInterpolation())
+    else:
+        mesh = UsdGeom.Mesh(prim)
+        attr = mesh.GetNormalsAttr()
+        if not attr or not attr.HasAuthoredValue():
+            return None
+        value = attr.Get(t)
+        interpolation = str(mesh.GetNormalsInterpolation())
+    if value is None or len(value) == 0:
+        return None
+    return np.asarray(value, np.float64).reshape(-1, 3), interpolation
+
+
+class _NormalSplit:
+    """How authored normals map onto a mesh's vertices, and where they split it.
+
+    ``faceVarying`` and ``uniform`` normals that differ at one point (a hard edge, as DCCs write
+    flat-shaded or auto-smoothed meshes) split the point into one vertex per smooth fan: corners
+    around a point are joined across each manifold edge whose two faces agree there (within
+    :data:`HARD_EDGE_DEGREES`). ``vertex``/``varying`` normals never split.
+    """
+
+    def __init__(self, point, corner_vertex, expected, gather_matrix, splits):
+        self.point = point  # (n_split,) original point of each vertex
+        self.corner_vertex = corner_vertex  # (n_corners,) vertex of each face corner
+        self.expected = expected  # how many normal values the interpolation needs
+        self._gather = gather_matrix  # (n_split, expected) sparse averaging, or an index array
+        self.splits = splits  # whether any point was split
+
+    def gather(self, data: np.ndarray) -> np.ndarray:
+        if isinstance(self._gather, np.ndarray):
+            return data[self._gather]
+        return self._gather @ data
+
+    @classmethod
+    def of(cls, prim, t, counts, indices, n_points) -> _NormalSplit | None:
+        import scipy.sparse as sp
+
+        values = _authored_normals(prim, t)
+        if values is None:
+            return None
+        data, interpolation = values
+        n_corners = len(indices)
+        if interpolation in ("vertex", "varying"):
+            if len(data) != n_points:
+                log.warning(
+                    "%s: %d normals for %d points; ignored", prim.GetPath(), len(data), n_points
+                )
+                return None
+            return cls(np.arange(n_points), indices, n_points, np.arange(n_points), False)
+        if interpolation == "faceVarying":
+            expected = n_corners
+            corner_normal = data if len(data) == n_corners else None
+            corner_source = np.arange(n_corners)
+        elif interpolation == "uniform":
+            expected = len(counts)
+            corner_normal = (
+                data[np.repeat(np.arange(len(counts)), counts)]
+                if len(data) == len(counts)
+                else None
+            )
+            corner_source = np.repeat(np.arange(len(counts)), counts)
+        else:
+            return None
+        if corner_normal is None or len(indices) != int(np.sum(counts)):
+            log.warning(
+                "%s: %d %s normals do not fit the mesh; ignored",
+                prim.GetPath(),
+                len(data),
+                interpolation,
+            )
+            return None
+        unit = corner_normal / np.maximum(
+            np.linalg.norm(corner_normal, axis=1, keepdims=True), 1e-300
+        )
+        # half-edges of every polygon: (corner, next corner)
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        poly = np.repeat(np.arange(len(counts)), counts)
+        local = np.arange(n_corners) - starts[poly]
+        nxt = starts[poly] + (local + 1) % np.maximum(counts[poly], 1)
+        va, vb = indices, indices[nxt]
+        lo, hi = np.minimum(va, vb), np.maximum(va, vb)
+        order = np.lexsort((hi, lo))
+        lo_s, hi_s = lo[order], hi[order]
+        change = np.r_[True, (lo_s[1:] != lo_s[:-1]) | (hi_s[1:] != hi_s[:-1])]
+        group_start = np.flatnonzero(change)
+        group_count = np.diff(np.r_[group_start, len(lo_s)])
+        pairs = group_start[group_count == 2]  # manifold edges: exactly two half-edges
+        h1, h2 = order[pairs], order[pairs + 1]
+        src, dst = [], []
+        cos_tol = np.cos(np.radians(HARD_EDGE_DEGREES))
+        for vertex_of in ("lo", "hi"):
+            v = lo[h1] if vertex_of == "lo" else hi[h1]
+            c1 = np.where(va[h1] == v, h1, nxt[h1])
+            c2 = np.where(va[h2] == v, h2, nxt[h2])
+            agree = np.einsum("ij,ij->i", unit[c1], unit[c2]) >= cos_tol
+            src.append(c1[agree])
+            dst.append(c2[agree])
+        src, dst = np.concatenate(src), np.concatenate(dst)
+        from scipy.sparse.csgraph import connected_components
+
+        graph = sp.coo_matrix(
+            (np.ones(len(src), np.int8), (src, dst)), shape=(n_corners, n_corners)
+        )
+        # corners of one point that no edge joins stay apart; corners are first grouped by point
+        _, labels = connected_components(graph, directed=False)
+        # number the fans; a point whose corners all joined keeps one vertex
+        uniq, corner_vertex = np.unique(labels, return_inverse=True)
+        n_split = len(uniq)
+        point = np.zeros(n_split, np.int64)
+        point[corner_vertex] = indices
+        splits = len(np.unique(point)) < n_split  # some point has more than one fan
+        if not splits:  # keep the original numbering (and points no face uses)
+            corner_vertex = indices
+            n_split = n_points
+            point = np.arange(n_points)
+        rows = corner_vertex
+        gather = sp.csr_matrix(
+            (np.ones(n_corners), (rows, corner_source)), shape=(n_split, expected)
+        )
+        return cls(point, corner_vertex, expected, gather, bool(splits))
+
+
+def _weld_by_position(vertices: np.ndarray, ranges) -> np.ndarray:
+    """Vertices at the same position within one mesh share a welded id (after subdivision)."""
+    weld = np.arange(len(vertices))
+    for r in ranges:
+        v = vertices[r.vertex_start : r.vertex_stop]
+        if not len(v):
+            continue
+        scale = max(float(np.abs(v).max()), 1e-300)
+        keys = np.round(v / scale, 9)
+        _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+        weld[r.vertex_start : r.vertex_stop] = first[inverse.ravel()] + r.vertex_start
+    return weld
 
 
 def _rigid_inverse(matrix: np.ndarray) -> np.ndarray:
@@ -501,7 +655,8 @@ class Sequence:
         camera = self._camera(t, strict)
         xform_cache = UsdGeom.XformCache(t)
         verts_list, faces_list, ranges, key_parts = [], [], [], []
-        v_off = f_off = 0
+        welds, normals_list = [], []
+        v_off = f_off = w_off = 0
         for src in self._sources:
             img = UsdGeom.Imageable(src.prim)
             if img.ComputeVisibility(t) == UsdGeom.Tokens.invisible:
@@ -513,7 +668,7 @@ class Sequence:
                     f"{self.path}: {bad} NaN/inf points in {src.path} at frame {_fmt_time(t)}; "
                     "fix the mesh or exclude the frame with --frames"
                 )
-            tris, n_points, topo_key, flip = self._topology(src, t, xform_cache)
+            tris, n_points, topo_key, flip, split = self._topology(src, t, xform_cache)
             if n_points != len(points):
                 raise StageError(
                     f"{self.path}: {src.path} has {len(points)} points but its faces index "
@@ -521,6 +676,15 @@ class Sequence:
                 )
             if flip:
                 tris = tris[:, [0, 2, 1]]
+            if split is not None:
+                welds.append(split.point + w_off if split.splits else None)
+                if split.splits:
+                    points = points[split.point]
+                normals_list.append(self._normals(src, t, xform_cache, split, len(points)))
+            else:
+                welds.append(None)
+                normals_list.append(None)
+            w_off += n_points
             verts_list.append(points)
             faces_list.append(tris + v_off)
             ranges.append(MeshRange(src.path, f_off, f_off + len(tris), v_off, v_off + len(points)))
@@ -534,10 +698,28 @@ class Sequence:
             vertices = np.zeros((0, 3))
             faces = np.zeros((0, 3), np.int64)
         topology_key = tuple(key_parts)
+        weld = normals = None
+        if any(w is not None for w in welds):
+            weld = np.concatenate(
+                [
+                    w if w is not None else np.arange(len(v)) + r.vertex_start + w_off
+                    for w, v, r in zip(welds, verts_list, ranges, strict=True)
+                ]
+            )
+        if any(n is not None for n in normals_list):
+            normals = np.concatenate(
+                [
+                    n if n is not None else np.full((len(v), 3), np.nan)
+                    for n, v in zip(normals_list, verts_list, strict=True)
+                ]
+            )
         for _ in range(self.subdivide):
             vertices, faces, topology_key, ranges = self._subdivide(
                 vertices, faces, topology_key, ranges
             )
+            normals = None  # authored normals belong to the cage
+            if weld is not None:
+                weld = _weld_by_position(vertices, ranges)
         rigid = self._rigid_motion(t, xform_cache, vertices, topology_key)
         return Frame(
             time=t,
@@ -547,7 +729,32 @@ class Sequence:
             meshes=tuple(ranges),
             topology_key=topology_key,
             rigid=rigid,
+            normals=normals,
+            weld=weld,
         )
+
+    def _normals(self, src, t: float, xform_cache, split, n_vertices: int) -> np.ndarray | None:
+        """World-space authored normals per (split) vertex; None for skinned meshes (their normals
+        would need skinning: the estimated ones are used)."""
+        if src.skinning is not None:
+            return None
+        values = _authored_normals(src.prim, t)
+        if values is None:
+            return None
+        data, interpolation = values
+        if len(data) != split.expected:
+            return None
+        per_vertex = split.gather(data)
+        mat = _gf_to_numpy(xform_cache.GetLocalToWorldTransform(src.prim))[:3, :3]
+        try:
+            normal_matrix = np.linalg.inv(mat).T
+        except np.linalg.LinAlgError:
+            return None
+        world = per_vertex @ normal_matrix.T
+        norm = np.linalg.norm(world, axis=1, keepdims=True)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            world = np.where(norm > 1e-20, world / norm, np.nan)
+        return world if len(world) == n_vertices else None
 
     def _world_points(self, src: _MeshSource, t: float, xform_cache) -> np.ndarray:
         from pxr import UsdGeom
@@ -588,13 +795,16 @@ class Sequence:
                     f"{self.path}: {src.path} has face indices outside its {n_points} points at "
                     f"frame {_fmt_time(t)}; the mesh is corrupt"
                 )
+            split = _NormalSplit.of(src.prim, t, counts, indices, n_points)
+            if split is not None and split.splits:
+                tris = _triangulate(counts, split.corner_vertex)
             key = (len(tris), n_points, hash(tris.tobytes()))
-            topo = (tris, n_points, key)
+            topo = (tris, n_points, key, split)
             if not src.topology_animated:
                 src.topology = topo
         else:
             topo = src.topology
-        tris, n_points, key = topo
+        tris, n_points, key, split = topo
         # Winding: leftHanded meshes list their vertices clockwise; a mirroring transform flips again.
         if src.skinning is not None:
             mat = _gf_to_numpy(xform_cache.GetLocalToWorldTransform(src.skinning[2]))
@@ -602,7 +812,7 @@ class Sequence:
             mat = _gf_to_numpy(xform_cache.GetLocalToWorldTransform(src.prim))
         mirrored = np.linalg.det(mat[:3, :3]) < 0
         flip = bool(src.left_handed) != bool(mirrored)
-        return tris, n_points, key, flip
+        return tris, n_points, key, flip, split
 
     def _subdivide(self, vertices, faces, topology_key, ranges):
         key = (topology_key, "loop")

@@ -95,6 +95,24 @@ class FrameContext:
         return self.view.ndotv[self.faces]
 
     @functools.cached_property
+    def seams(self):
+        """Authored hard edges (the reader split the mesh there, ``frame.weld``): ``(edges (k, 2),
+        f (k,), g (k,), signed dihedral (k,) radians)``, or None when nothing was split."""
+        weld = getattr(self.frame, "weld", None)
+        if weld is None:
+            return None
+        key = (CACHE_NAME, "seams", self.frame.topology_key)
+        topo = self.cache.get(key)
+        if topo is None:
+            topo = mesh.seams(self.faces, weld)
+            self.cache[key] = topo
+        edges, f, g = topo
+        if not len(edges):
+            return None
+        angle = mesh.signed_angles(self.vertices, self.faces, edges, f, g)
+        return edges, f, g, angle
+
+    @functools.cached_property
     def dihedral(self) -> np.ndarray:
         """Signed dihedral angle per edge, radians (NaN on boundary / non-manifold edges)."""
         rigid = getattr(self.frame, "rigid", None)

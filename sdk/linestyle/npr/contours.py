@@ -108,6 +108,7 @@ def contours(ctx: FrameContext) -> Curves:
     segs = find_segments(values, ctx.topology.face_edges)
     ends = segs.points(ctx.vertices, ctx.faces)
     smooth = from_segments("contours", segs, ends)
+    smooth = Curves.concat([smooth, _seam_silhouettes(ctx)])
     if split is None:
         return smooth
     sharp = np.flatnonzero(_sharp_edges(ctx))
@@ -127,8 +128,58 @@ def contours(ctx: FrameContext) -> Curves:
     return Curves.concat([smooth, hard])
 
 
+def _seam_silhouettes(ctx: FrameContext) -> Curves:
+    """Authored hard edges between a front- and a back-facing face (the mesh is split there, so no
+    zero crossing of n·v reaches them)."""
+    seams = ctx.seams
+    if seams is None:
+        return Curves.empty("contours")
+    from .. import mesh
+
+    edges, f, g, _ = seams
+    fn_f = mesh.face_normals(ctx.vertices, ctx.faces[f])
+    fn_g = mesh.face_normals(ctx.vertices, ctx.faces[g])
+    mid = 0.5 * (ctx.vertices[edges[:, 0]] + ctx.vertices[edges[:, 1]])
+    view = ctx.frame.camera.view_vectors(mid)
+    sf = np.einsum("ij,ij->i", fn_f, view)
+    sg = np.einsum("ij,ij->i", fn_g, view)
+    silhouette = sf * sg < 0
+    front = np.where(sf > 0, f, g)[silhouette]
+    return from_edges("contours", edges[silhouette], front, ctx.vertices)
+
+
+def seam_mask(ctx: FrameContext) -> np.ndarray:
+    """Which ``ctx.topology.edges`` are one side of an authored hard edge (not an open boundary)."""
+    out = np.zeros(len(ctx.topology.edges), bool)
+    seams = ctx.seams
+    if seams is None:
+        return out
+    weld = ctx.frame.weld
+    edges, f, g, _ = seams
+    n = int(len(ctx.vertices))
+    topo_key = np.sort(ctx.topology.edges, axis=1)
+    topo_code = topo_key[:, 0] * n + topo_key[:, 1]
+    # both sides: f's edge as given, g's edge is g's two vertices welded to the same points
+    side_g = []
+    for end in (0, 1):
+        target = weld[edges[:, end]]
+        corner = np.argmax(weld[ctx.faces[g]] == target[:, None], axis=1)
+        side_g.append(ctx.faces[g][np.arange(len(g)), corner])
+    other = np.stack(side_g, axis=1)
+    codes = []
+    for e in (edges, other):
+        k = np.sort(e, axis=1)
+        codes.append(k[:, 0] * n + k[:, 1])
+    out[np.isin(topo_code, np.concatenate(codes))] = True
+    return out
+
+
 def boundaries(ctx: FrameContext) -> Curves:
-    """Edges with exactly one face, chained through shared vertices."""
+    """Edges with exactly one face, chained through shared vertices (authored hard edges, where the
+    mesh was split, are not boundaries: they are creases and, when turned away, contours)."""
     topo = ctx.topology
-    which = np.flatnonzero(topo.boundary)
+    boundary = topo.boundary
+    if ctx.seams is not None:
+        boundary = boundary & ~seam_mask(ctx)
+    which = np.flatnonzero(boundary)
     return from_edges("boundaries", topo.edges[which], topo.edge_faces[which, 0], ctx.vertices)

@@ -3,7 +3,8 @@
 What Blender's Freestyle / Line Art call "crease" and "material boundary" edges, for hard-surface
 models. The crease strength is the unsigned dihedral angle in degrees (convex and concave alike);
 material boundaries are manifold edges whose two faces belong to different meshes of the frame's
-``meshes`` ranges or, when the frame carries them, different ``face_groups`` (GeomSubsets).
+``meshes`` ranges or, when the frame carries them, different ``face_groups`` (GeomSubsets). Authored
+hard edges (normal discontinuities, where the reader split the mesh) are creases with their angle.
 """
 
 from __future__ import annotations
@@ -22,9 +23,16 @@ def creases(ctx: FrameContext, minimum_degrees: float | None = None) -> Curves:
     with np.errstate(invalid="ignore"):
         which = np.flatnonzero(angle >= lowest)
     topo = ctx.topology
-    return from_edges(
-        "creases", topo.edges[which], topo.edge_faces[which, 0], ctx.vertices, angle[which]
-    )
+    edges, faces, strength = topo.edges[which], topo.edge_faces[which, 0], angle[which]
+    seams = ctx.seams
+    if seams is not None:  # authored hard edges: the mesh is split there, their angle is kept
+        s_edges, f, _, s_angle = seams
+        s_deg = np.degrees(np.abs(s_angle))
+        keep = s_deg >= lowest
+        edges = np.concatenate([edges, s_edges[keep]])
+        faces = np.concatenate([faces, f[keep]])
+        strength = np.concatenate([strength, s_deg[keep]])
+    return from_edges("creases", edges, faces, ctx.vertices, strength)
 
 
 def _face_groups(frame) -> np.ndarray | None:

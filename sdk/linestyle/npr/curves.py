@@ -175,9 +175,12 @@ def assign_levels(
     curves: Curves,
     thresholds: np.ndarray,  # (4,) strength thresholds of levels 0..3, non-decreasing
     run_minimum: np.ndarray,  # (4,) minimum run total weight per level, non-decreasing
-    length_minimum: np.ndarray | None = None,  # (4,) minimum run length (world), non-decreasing
+    length_minimum: np.ndarray | None = None,  # (4,) or per segment (k, 4): minimum run length
 ) -> np.ndarray:
-    """The highest level (−1 = never) at which every segment is drawn, ``(p − c,) int8``."""
+    """The highest level (−1 = never) at which every segment is drawn, ``(p − c,) int8``.
+
+    ``length_minimum`` per segment (``(k, 4)``, e.g. relative to each segment's own mesh) applies
+    to a run the largest minimum of its segments."""
     thresholds = np.asarray(thresholds, np.float64)
     run_minimum = np.asarray(run_minimum, np.float64)
     length_minimum = (
@@ -199,7 +202,12 @@ def assign_levels(
         passed = total >= run_minimum[lev]
         if seg_length is not None:
             run_length = np.bincount(labels[keep], weights=seg_length[keep], minlength=n_runs)
-            passed &= run_length >= length_minimum[lev]
+            if length_minimum.ndim == 2:
+                run_min = np.zeros(n_runs)
+                np.maximum.at(run_min, labels[keep], length_minimum[keep, lev])
+                passed &= run_length >= run_min
+            else:
+                passed &= run_length >= length_minimum[lev]
         good[keep] = passed[labels[keep]]
         level[good] = lev
     return level

@@ -112,7 +112,7 @@ def curve_levels(ctx: FrameContext, curves: list[Curves]) -> list[np.ndarray]:
                     c,
                     ctx.levels.thresholds(c.family),
                     ctx.levels.run_minimum(c.family),
-                    ctx.levels.length_minimum(c.family),
+                    ctx.levels.segment_length_minimum(c.family, ctx.frame, c.face),
                 )
             )
         else:

@@ -16,8 +16,9 @@ scales, so the same level means the same lines on every frame and at any model s
 - apparent ridges: strength ``|q1| / κ`` (Judd et al. 2007 §4); run weight ``∫ strength · κ ds``;
 - creases: strength = dihedral angle in degrees.
 
-Every run must also be long enough: a fraction of the model's bounding radius per level (the
-scale-free length below which a line is speckle, whatever the curvature scale of a noisy scan).
+Every run must also be long enough: a fraction of the bounding radius *of the mesh it lies on* per
+level (the scale-free length below which a line is speckle, whatever the curvature scale of a noisy
+scan) — so a small prop beside a large ground keeps its creases.
 
 Level 0 has the most lines, level 3 the fewest.
 """
@@ -59,6 +60,8 @@ class Levels:
     edge_length: float
     radius: float = 1.0
     table: dict = field(default_factory=lambda: dict(DEFAULT_LEVELS))
+    #: mesh prim path -> half its bounding-box diagonal (the run-length minima scale with it)
+    mesh_radii: dict = field(default_factory=dict)
 
     @property
     def feature_size(self) -> float:
@@ -71,8 +74,25 @@ class Levels:
         return np.asarray(self.table[family][1], np.float64)
 
     def length_minimum(self, family: str) -> np.ndarray:
-        """Minimum run length per level, world units."""
+        """Minimum run length per level, world units, for the whole model's radius."""
         return np.asarray(self.table[family][2], np.float64) * self.radius
+
+    def face_radii(self, frame) -> np.ndarray:
+        """Per face of ``frame``, the bounding radius of the mesh it belongs to (``(m,)``); the whole
+        model's for meshes the levels were not measured on (and levels stored before this existed)."""
+        out = np.full(len(frame.faces), self.radius, np.float64)
+        for r in getattr(frame, "meshes", ()):
+            radius = self.mesh_radii.get(r.path)
+            if radius is not None and radius > 0:
+                out[r.face_start : r.face_stop] = radius
+        return out
+
+    def segment_length_minimum(self, family: str, frame, segment_faces) -> np.ndarray:
+        """Minimum run length per segment and level ``(k, 4)``: the family's fractions of the
+        radius of the segment's own mesh."""
+        fractions = np.asarray(self.table[family][2], np.float64)
+        radii = self.face_radii(frame)[np.asarray(segment_faces, np.int64)]
+        return radii[:, None] * fractions[None, :]
 
 
 def curvature_scale(k1: np.ndarray, areas: np.ndarray, percentile: float = 90.0) -> float:
@@ -115,10 +135,16 @@ def for_sequence(seq, curvature_of=None) -> Levels:
     if first.rigid is not None:
         times = times[:1]
     kappas, edges, radii = [], [], []
+    mesh_radii: dict[str, list[float]] = {}
     for t in times:
         frame = seq.frame(t)
         if len(frame.faces) == 0:
             continue
+        for r in frame.meshes:
+            if r.vertex_stop > r.vertex_start:
+                mv = np.asarray(frame.vertices[r.vertex_start : r.vertex_stop])
+                extent = np.linalg.norm(mv.max(axis=0) - mv.min(axis=0))
+                mesh_radii.setdefault(r.path, []).append(0.5 * float(extent))
         curv = curvature_of(frame)
         kappas.append(curvature_scale(curv.k1, curv.point_areas))
         edges.append(float(curv.edge_length))
@@ -128,6 +154,11 @@ def for_sequence(seq, curvature_of=None) -> Levels:
     kappa = float(np.median(kappas)) if kappas else 0.0
     radius = float(np.median(radii)) if radii else 1.0
     floor = 1.0 / max(radius, 1e-300)
-    levels = Levels(kappa=max(kappa, floor), edge_length=edge_length, radius=radius)
+    levels = Levels(
+        kappa=max(kappa, floor),
+        edge_length=edge_length,
+        radius=radius,
+        mesh_radii={p: float(np.median(v)) for p, v in mesh_radii.items()},
+    )
     seq.cache[CACHE_KEY] = levels
     return levels

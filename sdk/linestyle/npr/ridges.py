@@ -14,10 +14,12 @@ from __future__ import annotations
 import numpy as np
 
 from .context import FrameContext
-from .curves import Curves, from_segments
+from .curves import Curves, from_edges, from_segments
 from .zero_crossings import corner_values, face_gradients, find_segments, max3
 
 __all__ = ["ridges", "ridges_and_valleys", "valleys"]
+
+E_NOISE = 1e-3  # |∂k1/∂d1| below this fraction of κ² is numerical noise
 
 
 def _extrema(ctx: FrameContext, sign: float, family: str, signs=None) -> Curves:
@@ -33,9 +35,12 @@ def _extrema(ctx: FrameContext, sign: float, family: str, signs=None) -> Curves:
     if signs is None:
         signs = ctx.d1_signs
     e_c = corner_values(sign * curv.dcurv[:, 0], faces) * signs
+    # A zero crossing of e where e is only rounding noise (k1 constant, as around a cylinder) is no
+    # extremum: e must reach a small fraction of κ² (a real ridge of width w has |e| ~ κ / w).
+    candidate &= np.abs(e_c).max(axis=1) >= E_NOISE * kappa * kappa
     segs = find_segments(e_c, ctx.topology.face_edges, candidate)
     if len(segs) == 0:
-        return Curves.empty(family)
+        return _hard_edges(ctx, sign, family)
     grad = face_gradients(ctx.vertices, faces, e_c, segs.face)
     d1 = curv.d1[faces[segs.face]] * signs[segs.face][:, :, None]
     direction = d1.sum(axis=1)
@@ -45,7 +50,32 @@ def _extrema(ctx: FrameContext, sign: float, family: str, signs=None) -> Curves:
     segs, strength = segs.subset(keep), strength[keep]
     ends = segs.points(ctx.vertices, faces)
     weight = np.maximum(strength, 0.0) * kappa
-    return from_segments(family, segs, ends, strength=strength, weight=weight)
+    found = from_segments(family, segs, ends, strength=strength, weight=weight)
+    return Curves.concat([found, _hard_edges(ctx, sign, family)])
+
+
+def _hard_edges(ctx: FrameContext, sign: float, family: str) -> Curves:
+    """Authored hard edges sharper than the lowest crease level: convex ones are ridges, concave
+    ones valleys, at every level (curvature is infinite there; the split mesh's faces are flat)."""
+    seams = ctx.seams
+    if seams is None:
+        return Curves.empty(family)
+    edges, f, _, angle = seams
+    lowest = np.radians(ctx.levels.thresholds("creases")[0])
+    which = np.flatnonzero(sign * angle >= lowest)
+    if not len(which):
+        return Curves.empty(family)
+    curves = from_edges(family, edges[which], f[which], ctx.vertices)
+    # infinite strength and run weight: only the run-length minimum can drop a hard edge
+    return Curves(
+        curves.family,
+        curves.points,
+        curves.offsets,
+        curves.closed,
+        curves.face,
+        curves.strength,
+        np.full(len(curves.weight), np.inf),
+    )
 
 
 def ridges(ctx: FrameContext, signs=None) -> Curves:
