@@ -8,7 +8,6 @@ import linestyle as ls
 import numpy as np
 import pytest
 from _usdref import add_camera, cube_polys, gf_camera, new_stage, project, reference_mask
-from linestyle.raster import Rasterizer
 from scipy import ndimage
 
 
