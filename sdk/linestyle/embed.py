@@ -88,10 +88,13 @@ def stroke_width(drawing: np.ndarray, threshold: float = 0.5) -> float:
 
 def prepare_drawing(drawing: np.ndarray, target_width: float | None = None) -> np.ndarray:
     """Bring a drawing to the training drawings' ink format: float32 in [0,1], ink = 1, anti-aliased
-    strokes of about ``target_width`` pixels (thick strokes thinned, thin ones thickened), quantised to
-    8 bits like the training data."""
-    from scipy import ndimage
+    strokes of about ``target_width`` pixels, quantised to 8 bits like the training data.
 
+    A drawing whose stroke width differs from ``target_width`` by a pixel or more is vectorised
+    (:func:`linestyle.strokes.vectorise`) and its strokes redrawn at ``target_width``: a faithful
+    copy of every stroke at the training width (a grey erosion instead broke overlapping thick
+    strokes into fragments and thinned a 4.6-px keyframe to 1.9 px). Dashes stay dashes; the
+    stroke's appearance itself is learned separately (:mod:`linestyle.strokes.appearance`)."""
     d = np.clip(np.asarray(drawing, dtype=np.float32), 0.0, 1.0)
     if d.ndim != 2:
         raise DrawingError(f"a drawing is (H, W); got shape {d.shape}")
@@ -99,19 +102,38 @@ def prepare_drawing(drawing: np.ndarray, target_width: float | None = None) -> n
         raise DrawingError("the drawing is empty (no ink); draw some lines or pick another file")
     if target_width:
         width = stroke_width(d)
-        # Grey erosion/dilation by the radius difference, then a light blur for anti-aliasing.
-        radius = int(round((width - target_width) / 2.0))
-        if radius >= 1:
-            eroded = ndimage.grey_erosion(d, size=(2 * radius + 1, 2 * radius + 1))
-            # Never erase a stroke entirely: keep the centre line where erosion empties it.
-            keep = ndimage.maximum_filter(eroded, size=2 * radius + 1) < 0.5
-            centre = (d >= 0.5) & (ndimage.distance_transform_edt(d >= 0.5) >= radius) & keep
-            d = np.maximum(eroded, centre.astype(np.float32))
-        elif radius <= -1:
-            d = ndimage.grey_dilation(d, size=(1 - 2 * radius, 1 - 2 * radius))
-        if radius != 0:
-            d = ndimage.gaussian_filter(d, 0.5)
+        if abs(width - target_width) >= 1.0:
+            d = redraw_at_width(d, target_width)
     return np.round(np.clip(d, 0.0, 1.0) * 255.0).astype(np.float32) / 255.0
+
+
+def redraw_at_width(drawing: np.ndarray, width: float) -> np.ndarray:
+    """The drawing vectorised and its strokes redrawn ``width`` px wide, anti-aliased, ink = 1."""
+    from .strokes.render import rasterise
+    from .strokes.vectorise import vectorise
+
+    d = np.asarray(drawing, dtype=np.float32)
+    try:
+        strokes = vectorise(d, threshold=0.5 * max(float(d.max()), 0.1))
+    except DrawingError:
+        return d
+    if not strokes:
+        return d
+    strokes = [s.replace(thickness=np.full(len(s), float(width))) for s in strokes]
+    return rasterise(strokes, (d.shape[1], d.shape[0]))
+
+
+def keyframe_appearance(model, drawing: np.ndarray, maps, z: np.ndarray):
+    """The stroke appearance of a keyframe drawing: paired with G(g_t0, z*), the model's own
+    drawing at that frame (:func:`linestyle.strokes.appearance.learn_appearance`)."""
+    from .strokes.appearance import learn_appearance
+
+    data = maps.data if hasattr(maps, "data") else np.asarray(maps, dtype=np.float32)
+    g = model.encode_geometry(data) if getattr(model, "uses_geometry", True) else None
+    generic = model.generate(
+        g, np.asarray(z, np.float32), data if getattr(model, "needs_maps", True) else None
+    )
+    return learn_appearance(np.clip(np.asarray(drawing, np.float32), 0, 1), generic)
 
 
 def embed(

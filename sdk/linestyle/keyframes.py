@@ -100,6 +100,21 @@ def _normalise_report(report) -> dict | None:
         raise KeyframeError(f"embedding report is not JSON serialisable ({exc})") from None
 
 
+def _normalise_appearance(appearance) -> dict | None:
+    if appearance is None:
+        return None
+    if hasattr(appearance, "to_dict"):
+        appearance = appearance.to_dict()
+    if not isinstance(appearance, Mapping):
+        raise KeyframeError(
+            f"a keyframe appearance is a dict (Appearance.to_dict()); got {type(appearance).__name__}"
+        )
+    try:
+        return json.loads(json.dumps(dict(appearance)))
+    except (TypeError, ValueError) as exc:
+        raise KeyframeError(f"keyframe appearance is not JSON serialisable ({exc})") from None
+
+
 @dataclass(frozen=True, eq=False)
 class Keyframe:
     """One keyframe: a time code and a style code, with where the code came from.
@@ -109,6 +124,8 @@ class Keyframe:
     drawing : path of the drawing the code was embedded from, or None (code given directly).
     drawing_hash : hex sha256 of that drawing file when it was embedded, or None.
     report : the embedding report (loss, iterations, seconds, method) as a JSON-able dict, or None.
+    appearance : the keyframe's stroke appearance as a JSON-able dict
+        (:meth:`linestyle.strokes.appearance.Appearance.to_dict`), or None (not learned).
     """
 
     time: float
@@ -116,6 +133,7 @@ class Keyframe:
     drawing: str | None = None
     drawing_hash: str | None = None
     report: dict | None = None
+    appearance: dict | None = None
 
     def __eq__(self, other) -> bool:
         if not isinstance(other, Keyframe):
@@ -127,6 +145,7 @@ class Keyframe:
             and self.drawing == other.drawing
             and self.drawing_hash == other.drawing_hash
             and self.report == other.report
+            and self.appearance == other.appearance
         )
 
     __hash__ = None  # mutable-looking numpy payload: not hashable
@@ -138,6 +157,7 @@ class Keyframe:
             "drawing": self.drawing,
             "drawing_hash": self.drawing_hash,
             "report": self.report,
+            "appearance": self.appearance,
         }
 
 
@@ -321,8 +341,12 @@ class Keyframes:
         drawing: str | os.PathLike | None = None,
         drawing_hash: str | None = None,
         report=None,
+        appearance=None,
     ) -> Keyframe | None:
-        """Set the keyframe at ``t`` (replacing one already there); return the replaced one or None."""
+        """Set the keyframe at ``t`` (replacing one already there); return the replaced one or None.
+
+        ``appearance``: the stroke appearance learned from the drawing (a JSON-able dict or an
+        :class:`~linestyle.strokes.appearance.Appearance`), stored beside the code."""
         t = self._time(t)
         arr = self._code(code, t)
         key = Keyframe(
@@ -331,13 +355,16 @@ class Keyframes:
             drawing=None if drawing is None else os.fspath(drawing),
             drawing_hash=drawing_hash or None,
             report=_normalise_report(report),
+            appearance=_normalise_appearance(appearance),
         )
         if self._z_dim is None:
             self._z_dim = int(arr.size)
         i = self._index(t)
         if i is not None:
             old = self._keys[i]
-            self._keys[i] = Keyframe(old.time, arr, key.drawing, key.drawing_hash, key.report)
+            self._keys[i] = Keyframe(
+                old.time, arr, key.drawing, key.drawing_hash, key.report, key.appearance
+            )
             return old
         self._keys.append(key)
         self._keys.sort(key=lambda k: k.time)
@@ -469,6 +496,7 @@ class Keyframes:
                     item.get("drawing"),
                     item.get("drawing_hash"),
                     item.get("report"),
+                    item.get("appearance"),
                 )
         except KeyframeError as exc:
             raise KeyframeError(f"{source}: {exc}") from None

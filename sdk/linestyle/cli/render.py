@@ -40,6 +40,8 @@ def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path |
 
     Returns :class:`linestyle.Keyframes`.
     """
+    import json
+
     import numpy as np
 
     from ..imaging import atomic_write
@@ -56,6 +58,8 @@ def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path |
         digest = content_hash(path)
         key = f"{digest[:16]}-{model_fingerprint(model)[:12]}-{t:g}-{size[0]}x{size[1]}"
         cached = cache_dir / f"{key}.npy" if cache_dir is not None else None
+        cached_app = cache_dir / f"{key}.appearance.json" if cache_dir is not None else None
+        maps = drawing = appearance = None
         if cached is not None and cached.is_file():
             z = np.load(cached)
         else:
@@ -70,7 +74,35 @@ def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path |
             if cached is not None:
                 with atomic_write(cached) as f:
                     np.save(f, np.asarray(z, np.float32))
-        keys.add(t, np.asarray(z, np.float32), drawing=str(path), drawing_hash=digest)
+        # The stroke appearance: learned once per drawing content, kept beside the code.
+        if cached_app is not None and cached_app.is_file():
+            appearance = json.loads(cached_app.read_text())
+        else:
+            from ..embed import keyframe_appearance
+            from ..imaging import read_drawing
+
+            maker = maker or MapMaker(seq, size, renderer=renderer)
+            maps = maps if maps is not None else maker.maps(t)
+            drawing = drawing if drawing is not None else read_drawing(path, size=size)
+            app = keyframe_appearance(model, drawing, maps, z)
+            appearance = app.to_dict()
+            log.info("%s: stroke appearance %s", path, app.summary())
+            if report is not None and app.unpaired_ink >= 0.05:
+                click.echo(
+                    f"{path}: {app.unpaired_ink:.0%} of the ink has no generated line to follow "
+                    "(hatching, free arcs); it is not carried to other frames",
+                    err=True,
+                )
+            if cached_app is not None:
+                with atomic_write(cached_app, "w") as f:
+                    f.write(json.dumps(appearance))
+        keys.add(
+            t,
+            np.asarray(z, np.float32),
+            drawing=str(path),
+            drawing_hash=digest,
+            appearance=appearance,
+        )
     return keys
 
 
@@ -122,7 +154,10 @@ def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path |
     "--stroke-style",
     default=None,
     metavar="STYLE",
-    help="Vectorise each frame and redraw its strokes in a stroke style (generic, jaggy, brushy).",
+    help="How strokes look: 'keyframe' redraws every frame's strokes in the width, taper, dashes "
+    "and wobble learned from the keyframe drawings (when they have one); 'as-generated' keeps "
+    "the model's drawing; or a named stroke style (generic, jaggy, brushy). Default: the "
+    "shot's sidecar setting, else keyframe.",
 )
 @click.option("--svg", is_flag=True, help="Also write each frame's strokes as frame.NNNN.svg.")
 @click.option(
@@ -201,7 +236,7 @@ def render_command(
         size=parse_size_option(size) if size else None,
         stroke_style=stroke_style,
     )
-    stroke_style = chosen.stroke_style
+    stroke_style = chosen.stroke_style or "keyframe"
     # The camera order (--camera > sidecar > render settings > only camera) is the stage's own.
     seq = open_stage(stage, camera=camera)
     model = chosen.load_model(threads=threads or None)
@@ -241,6 +276,16 @@ def render_command(
     if seq.camera_path is None:
         log.info("%s: no camera in the stage; using an automatic camera", stage)
     resolved_keys = resolve_keyframes(seq, model, keys, style)
+    # --stroke-style keyframe (the default): the keyframes' learned appearance, when they have one.
+    appearances = {}
+    if stroke_style == "keyframe":
+        from ..strokes.appearance import appearances_of
+
+        appearances = appearances_of(resolved_keys)
+        if not appearances:
+            log.info("no keyframe has a stroke appearance; strokes are drawn as generated")
+    if stroke_style == "as-generated" or (stroke_style == "keyframe" and not appearances):
+        stroke_style = None
     settings = {
         "model": model_fingerprint(model),
         "keyframes": keyframes_digest(resolved_keys),
@@ -317,6 +362,8 @@ def render_command(
                 holds,
                 anchors=anchors,
                 store_dir=out / ".linestyle-cache" / "strokes" if usd_curves else None,
+                appearances=appearances,
+                keyframes=resolved_keys,
             )
             frames_iter = strokes_out.wrap(frames_iter)
         with progress(length=len(todo), label="rendering") as bar:

@@ -436,6 +436,10 @@ class RenderStrokes:
     also kept there (one ``.npz`` per frame) and :meth:`finish` writes the curves layer from *all*
     the frames stored there, under a lock — so each chunk of a farm render leaves a layer with
     every frame finished so far, and the last one leaves the same bytes as one run.
+
+    ``style="keyframe"`` redraws the strokes in the appearance learned from the keyframes
+    (``appearances``: time → :class:`~linestyle.strokes.appearance.Appearance`, interpolated like
+    the codes of ``keyframes``; :class:`~linestyle.strokes.appearance.AppearanceStyler`).
     """
 
     def __init__(
@@ -450,6 +454,8 @@ class RenderStrokes:
         holds: dict | None = None,
         anchors: Sequence[float] | None = None,
         store_dir: str | Path | None = None,
+        appearances: dict | None = None,
+        keyframes=None,
         **restyler_options,
     ):
         self.seq = seq
@@ -460,7 +466,24 @@ class RenderStrokes:
         self.holds = holds
         self.anchors = sorted(float(a) for a in anchors) if anchors else None
         self.store_dir = Path(store_dir) if store_dir is not None else None
-        self.restyler = Restyler(style, boil=boil, **restyler_options)
+        self.ink = 1.0
+        if style == "keyframe":
+            from .appearance import AppearanceStyler
+
+            if not appearances:
+                raise StrokeError(
+                    "--stroke-style keyframe: no keyframe has a learned stroke appearance; add "
+                    "the keyframe drawing again or choose --stroke-style as-generated"
+                )
+            self.restyler = AppearanceStyler(
+                appearances,
+                self.size,
+                extrapolate=getattr(keyframes, "extrapolate", "hold"),
+                ease=bool(getattr(keyframes, "ease", False)),
+                boil=boil,
+            )
+        else:
+            self.restyler = Restyler(style, boil=boil, **restyler_options)
         self.motion = SequenceMotion(seq, self.size, renderer)
         self.strokes: dict[float, list[Stroke]] = {}
         self.replayed: list[float] = []  # drawn frames tracked but not written (chunk replay)
@@ -472,7 +495,7 @@ class RenderStrokes:
     ) -> Iterator[tuple[float, np.ndarray]]:
         from ..imaging import atomic_write
         from ..render import frame_filename
-        from .render import rasterise, render_svg
+        from .render import grey, rasterise, render_svg
 
         for t, drawing in frames:
             t = float(t)
@@ -481,7 +504,11 @@ class RenderStrokes:
                 self._previous = None
             mv = self.motion(self._previous, t) if self._previous is not None else None
             self._previous = t
-            strokes = self.restyler.drawing(drawing, mv)
+            if self.style == "keyframe":
+                strokes = self.restyler.drawing(drawing, mv, t)
+                self.ink = self.restyler.darkness
+            else:
+                strokes = self.restyler.drawing(drawing, mv)
             shown = [u for u, h in self.holds.items() if h == t] if self.holds is not None else [t]
             if not shown:
                 self.replayed.append(t)
@@ -492,13 +519,13 @@ class RenderStrokes:
                 for u in shown:
                     save_frame_strokes(self.store_dir, u, strokes)
             if self.svg_dir is not None:
-                text = render_svg(strokes, self.size)
+                text = render_svg(strokes, self.size, color=grey(self.ink))
                 for u in shown:
                     with atomic_write(self.svg_dir / frame_filename(u, ext="svg"), "w") as f:
                         f.write(text)
             if self.style is not None:
                 drawing = (
-                    rasterise(strokes, self.size)
+                    rasterise(strokes, self.size, self.ink)
                     if strokes
                     else np.zeros_like(np.asarray(drawing, np.float32))
                 )

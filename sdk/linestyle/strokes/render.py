@@ -22,7 +22,7 @@ import numpy as np
 
 from .bspline import Stroke, as_strokes
 
-__all__ = ["bezier_path_data", "outline", "rasterise", "render_png", "render_svg"]
+__all__ = ["bezier_path_data", "grey", "outline", "rasterise", "render_png", "render_svg"]
 
 _MAX_SEGMENT = 2.0
 
@@ -151,8 +151,8 @@ def _segments(strokes: Sequence[Stroke]) -> tuple[np.ndarray, np.ndarray, np.nda
     return a2, b2, ra2, rb2
 
 
-def rasterise(strokes: Sequence[Stroke], size: tuple[int, int]) -> np.ndarray:
-    """Anti-aliased raster of the strokes: (H, W) float32, ink = 1.0, paper = 0.0.
+def rasterise(strokes: Sequence[Stroke], size: tuple[int, int], ink: float = 1.0) -> np.ndarray:
+    """Anti-aliased raster of the strokes: (H, W) float32, ink = ``ink`` (1.0: black), paper = 0.0.
 
     ``size`` = (width, height). Pixel (i, j) has its centre at (x, y) = (j + 0.5, i + 0.5).
     """
@@ -203,7 +203,16 @@ def rasterise(strokes: Sequence[Stroke], size: tuple[int, int]) -> np.ndarray:
             cover = np.clip(r + 0.5 - dist, 0.0, np.minimum(2.0 * r, 1.0))
             inside = (px >= 0) & (px < width) & (py >= 0) & (py < height) & (cover > 0)
             np.maximum.at(image, (py * width + px)[inside], cover[inside].astype(np.float32))
-    return image.reshape(height, width)
+    image = image.reshape(height, width)
+    if ink != 1.0:
+        image *= np.float32(np.clip(ink, 0.0, 1.0))
+    return image
+
+
+def grey(ink: float) -> str:
+    """The SVG colour of an ink level (1.0 → ``#000000``, 0.5 → mid grey)."""
+    v = int(round(255 * (1.0 - float(np.clip(ink, 0.0, 1.0)))))
+    return f"#{v:02x}{v:02x}{v:02x}"
 
 
 def render_png(strokes: Sequence[Stroke], path: str | os.PathLike, size: tuple[int, int]) -> Path:

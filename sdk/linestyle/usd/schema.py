@@ -55,6 +55,7 @@ CODES_ATTR = "lineStyle:keyframes:codes"
 DRAWINGS_ATTR = "lineStyle:keyframes:drawings"
 HASHES_ATTR = "lineStyle:keyframes:drawingHashes"
 REPORTS_ATTR = "lineStyle:keyframes:reports"
+APPEARANCES_ATTR = "lineStyle:keyframes:appearances"
 
 # Fallback values, identical to usd_plugin/schema.usda (used when the plugin is not registered).
 FALLBACKS = {
@@ -70,6 +71,7 @@ FALLBACKS = {
     DRAWINGS_ATTR: (),
     HASHES_ATTR: (),
     REPORTS_ATTR: (),
+    APPEARANCES_ATTR: (),
 }
 
 
@@ -90,6 +92,7 @@ def _type_names():
         DRAWINGS_ATTR: t.AssetArray,
         HASHES_ATTR: t.StringArray,
         REPORTS_ATTR: t.StringArray,
+        APPEARANCES_ATTR: t.StringArray,
     }
 
 
@@ -250,6 +253,7 @@ def read_keyframes(prim, source: str | None = None) -> Keyframes:
     drawings = list(_get(prim, DRAWINGS_ATTR))
     hashes = list(_get(prim, HASHES_ATTR))
     reports = list(_get(prim, REPORTS_ATTR))
+    appearances = list(_get(prim, APPEARANCES_ATTR))
     interpolation = str(_get(prim, INTERPOLATION_ATTR))
     extrapolation = str(_get(prim, EXTRAPOLATION_ATTR))
     if interpolation not in ("linear", "ease"):
@@ -271,8 +275,17 @@ def read_keyframes(prim, source: str | None = None) -> Keyframes:
                 report = json.loads(reports[i])
             except json.JSONDecodeError:
                 log.warning("%s: keyframe %g has an unreadable embedding report", where, times[i])
+        appearance = None
+        if i < len(appearances) and appearances[i]:
+            try:
+                appearance = json.loads(appearances[i])
+            except json.JSONDecodeError:
+                raise KeyframeError(
+                    f"{where}: keyframe {times[i]:g} has an unreadable stroke appearance "
+                    f"({APPEARANCES_ATTR}); re-add the keyframe drawing to learn it again"
+                ) from None
         try:
-            keys.add(float(times[i]), codes[i], drawing, digest, report)
+            keys.add(float(times[i]), codes[i], drawing, digest, report, appearance)
         except KeyframeError as exc:
             raise KeyframeError(f"{where}: {exc}") from None
     return keys
@@ -301,6 +314,16 @@ def write_keyframes(prim, keyframes: Keyframes, layer_dir: Path) -> None:
         Vt.StringArray(
             [
                 json.dumps(k.report, sort_keys=True) if k.report is not None else ""
+                for k in keyframes
+            ]
+        ),
+    )
+    _set(
+        prim,
+        APPEARANCES_ATTR,
+        Vt.StringArray(
+            [
+                json.dumps(k.appearance, sort_keys=True) if k.appearance is not None else ""
                 for k in keyframes
             ]
         ),
