@@ -4,7 +4,7 @@ The reader handles what real shots contain: time-sampled ``points``, UsdSkel cha
 with inbetweens applied with ``BlendShapeQuery``, then skinned with ``UsdSkel.Cache`` /
 ``SkinningQuery.ComputeSkinnedPoints``), animated xforms, several meshes merged into
 one triangle mesh per frame (per-mesh face ranges kept), quads and n-gons (fan-triangulated),
-``orientation = leftHanded`` and mirroring transforms (winding flipped so normals point outward), Y-up
+``PointInstancer`` instances (nested, masked), ``orientation = leftHanded`` and mirroring transforms (winding flipped so normals point outward), Y-up
 and Z-up stages, instance proxies, invisible prims and non-render purposes (skipped), and Catmull-Clark
 cages (flagged; optional Loop subdivision after triangulation).
 
@@ -557,6 +557,7 @@ class Sequence:
         self.path = path
         self.stage = stage
         self._sources = sources
+        self._instancers: list[_Instancer] = []  # PointInstancers (set by open_stage)
         self.time_codes = time_codes
         self.fps = fps
         self.up_axis = up_axis
@@ -657,18 +658,15 @@ class Sequence:
         verts_list, faces_list, ranges, key_parts = [], [], [], []
         welds, normals_list = [], []
         v_off = f_off = w_off = 0
-        for src in self._sources:
-            img = UsdGeom.Imageable(src.prim)
-            if img.ComputeVisibility(t) == UsdGeom.Tokens.invisible:
-                continue
-            points = self._world_points(src, t, xform_cache)
+        for src, matrix, name in self._drawn(t, xform_cache):
+            points = self._world_points(src, t, xform_cache, matrix)
             if not np.all(np.isfinite(points)):
                 bad = int(np.count_nonzero(~np.all(np.isfinite(points), axis=1)))
                 raise StageError(
                     f"{self.path}: {bad} NaN/inf points in {src.path} at frame {_fmt_time(t)}; "
                     "fix the mesh or exclude the frame with --frames"
                 )
-            tris, n_points, topo_key, flip, split = self._topology(src, t, xform_cache)
+            tris, n_points, topo_key, flip, split = self._topology(src, t, xform_cache, matrix)
             if n_points != len(points):
                 raise StageError(
                     f"{self.path}: {src.path} has {len(points)} points but its faces index "
@@ -680,15 +678,15 @@ class Sequence:
                 welds.append(split.point + w_off if split.splits else None)
                 if split.splits:
                     points = points[split.point]
-                normals_list.append(self._normals(src, t, xform_cache, split, len(points)))
+                normals_list.append(self._normals(src, t, xform_cache, split, len(points), matrix))
             else:
                 welds.append(None)
                 normals_list.append(None)
             w_off += n_points
             verts_list.append(points)
             faces_list.append(tris + v_off)
-            ranges.append(MeshRange(src.path, f_off, f_off + len(tris), v_off, v_off + len(points)))
-            key_parts.append((src.path, topo_key, flip))
+            ranges.append(MeshRange(name, f_off, f_off + len(tris), v_off, v_off + len(points)))
+            key_parts.append((name, topo_key, flip))
             v_off += len(points)
             f_off += len(tris)
         if verts_list:
@@ -733,7 +731,20 @@ class Sequence:
             weld=weld,
         )
 
-    def _normals(self, src, t: float, xform_cache, split, n_vertices: int) -> np.ndarray | None:
+    def _drawn(self, t: float, xform_cache):
+        """``(source, instance local-to-world or None, range name)`` of every mesh drawn at ``t``."""
+        from pxr import UsdGeom
+
+        for src in self._sources:
+            if UsdGeom.Imageable(src.prim).ComputeVisibility(t) == UsdGeom.Tokens.invisible:
+                continue
+            yield src, None, src.path
+        for instancer in self._instancers:
+            yield from instancer.entries(t, xform_cache)
+
+    def _normals(
+        self, src, t: float, xform_cache, split, n_vertices: int, matrix=None
+    ) -> np.ndarray | None:
         """World-space authored normals per (split) vertex; None for skinned meshes (their normals
         would need skinning: the estimated ones are used)."""
         if src.skinning is not None:
@@ -745,7 +756,10 @@ class Sequence:
         if len(data) != split.expected:
             return None
         per_vertex = split.gather(data)
-        mat = _gf_to_numpy(xform_cache.GetLocalToWorldTransform(src.prim))[:3, :3]
+        if matrix is not None:
+            mat = np.asarray(matrix).T[:3, :3]
+        else:
+            mat = _gf_to_numpy(xform_cache.GetLocalToWorldTransform(src.prim))[:3, :3]
         try:
             normal_matrix = np.linalg.inv(mat).T
         except np.linalg.LinAlgError:
@@ -756,14 +770,16 @@ class Sequence:
             world = np.where(norm > 1e-20, world / norm, np.nan)
         return world if len(world) == n_vertices else None
 
-    def _world_points(self, src: _MeshSource, t: float, xform_cache) -> np.ndarray:
+    def _world_points(self, src: _MeshSource, t: float, xform_cache, matrix=None) -> np.ndarray:
         from pxr import UsdGeom
 
         mesh = UsdGeom.Mesh(src.prim)
         raw = mesh.GetPointsAttr().Get(t)
         if raw is None:
             return np.zeros((0, 3))
-        if src.skinning is not None:
+        if matrix is not None:  # an instance of a PointInstancer prototype (row-vector matrix)
+            to_world = np.asarray(matrix).T
+        elif src.skinning is not None:
             query, skel_query, skel_prim, blend = src.skinning
             if blend is not None:
                 blend.apply(raw, t, self.path, src.path)
@@ -779,7 +795,7 @@ class Sequence:
         points = np.asarray(raw, dtype=np.float64).reshape(-1, 3)
         return points @ to_world[:3, :3].T + to_world[:3, 3]
 
-    def _topology(self, src: _MeshSource, t: float, xform_cache):
+    def _topology(self, src: _MeshSource, t: float, xform_cache, matrix=None):
         """Triangles, point count, a hashable key and whether winding must flip, at time t."""
         from pxr import UsdGeom
 
@@ -806,7 +822,9 @@ class Sequence:
             topo = src.topology
         tris, n_points, key, split = topo
         # Winding: leftHanded meshes list their vertices clockwise; a mirroring transform flips again.
-        if src.skinning is not None:
+        if matrix is not None:
+            mat = np.asarray(matrix).T
+        elif src.skinning is not None:
             mat = _gf_to_numpy(xform_cache.GetLocalToWorldTransform(src.skinning[2]))
         else:
             mat = _gf_to_numpy(xform_cache.GetLocalToWorldTransform(src.prim))
@@ -844,7 +862,7 @@ class Sequence:
     def _rest_info(self):
         """Which meshes can move only rigidly (no skinning, no animated points or topology)."""
         if self._rest is None:
-            static = all(
+            static = not self._instancers and all(
                 s.skinning is None and not s.points_animated and not s.topology_animated
                 for s in self._sources
             )
@@ -935,10 +953,8 @@ class Sequence:
 
         xform_cache = UsdGeom.XformCache(t)
         parts = []
-        for src in self._sources:
-            if UsdGeom.Imageable(src.prim).ComputeVisibility(t) == UsdGeom.Tokens.invisible:
-                continue
-            parts.append(self._world_points(src, t, xform_cache))
+        for src, matrix, _ in self._drawn(t, xform_cache):
+            parts.append(self._world_points(src, t, xform_cache, matrix))
         return np.concatenate(parts) if parts else np.zeros((0, 3))
 
     def _make_auto_camera(self) -> Camera:
@@ -1101,38 +1117,10 @@ def open_stage(
                         _BlendShapes.of(query, skel_query, path),
                     )
 
-    sources: list[_MeshSource] = []
     warnings: list[str] = []
     cage_paths: list[str] = []
-    for p in Usd.PrimRange(root, predicate):
-        if not p.IsA(UsdGeom.Mesh):
-            continue
-        img = UsdGeom.Imageable(p)
-        purpose = img.ComputePurpose()
-        if purpose not in (UsdGeom.Tokens.default_, UsdGeom.Tokens.render):
-            continue
-        mesh = UsdGeom.Mesh(p)
-        path_str = str(p.GetPath())
-        orientation = mesh.GetOrientationAttr().Get()
-        scheme = mesh.GetSubdivisionSchemeAttr().Get()
-        catmull = scheme in (None, "catmullClark")
-        if catmull:
-            cage_paths.append(path_str)
-        sources.append(
-            _MeshSource(
-                path=path_str,
-                prim=p,
-                skinning=skinned.get(path_str),
-                points_animated=mesh.GetPointsAttr().ValueMightBeTimeVarying(),
-                topology_animated=(
-                    mesh.GetFaceVertexIndicesAttr().ValueMightBeTimeVarying()
-                    or mesh.GetFaceVertexCountsAttr().ValueMightBeTimeVarying()
-                ),
-                left_handed=orientation == UsdGeom.Tokens.leftHanded,
-                catmull_clark=catmull,
-            )
-        )
-    if not sources:
+    sources, instancers = _collect_meshes(root, predicate, skinned, cage_paths, path)
+    if not sources and not instancers:
         where = prim or "the stage"
         raise StageError(
             f"{path}: no visible render mesh under {where}; pass --prim to pick the geometry"
@@ -1151,6 +1139,7 @@ def open_stage(
     fps = float(stage.GetFramesPerSecond() or stage.GetTimeCodesPerSecond() or 24.0)
     up_axis = str(UsdGeom.GetStageUpAxis(stage))
     seq = Sequence(path, stage, sources, time_codes, fps, up_axis, camera_path, subdivide, warnings)
+    seq._instancers = instancers
     seq.camera_source = camera_source
     seq.meters_per_unit = float(UsdGeom.GetStageMetersPerUnit(stage))
     if camera_path is not None:
@@ -1222,6 +1211,139 @@ def _render_settings_camera(stage) -> tuple[str | None, str]:
         if targets:
             return str(targets[0]), f"render settings {prim.GetPath()}"
     return None, ""
+
+
+def _renderable(prim) -> bool:
+    from pxr import UsdGeom
+
+    purpose = UsdGeom.Imageable(prim).ComputePurpose()
+    return purpose in (UsdGeom.Tokens.default_, UsdGeom.Tokens.render)
+
+
+def _mesh_source(p, skinning, cage_paths: list[str]) -> _MeshSource:
+    from pxr import UsdGeom
+
+    mesh = UsdGeom.Mesh(p)
+    path_str = str(p.GetPath())
+    scheme = mesh.GetSubdivisionSchemeAttr().Get()
+    catmull = scheme in (None, "catmullClark")
+    if catmull:
+        cage_paths.append(path_str)
+    return _MeshSource(
+        path=path_str,
+        prim=p,
+        skinning=skinning,
+        points_animated=mesh.GetPointsAttr().ValueMightBeTimeVarying(),
+        topology_animated=(
+            mesh.GetFaceVertexIndicesAttr().ValueMightBeTimeVarying()
+            or mesh.GetFaceVertexCountsAttr().ValueMightBeTimeVarying()
+        ),
+        left_handed=mesh.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded,
+        catmull_clark=catmull,
+    )
+
+
+def _collect_meshes(root, predicate, skinned, cage_paths, path):
+    """Render meshes under ``root`` and the PointInstancers whose prototypes are drawn per instance
+    (an instancer's own subtree — where its prototypes live — is not drawn directly, as in Hydra)."""
+    from pxr import Usd, UsdGeom
+
+    sources: list[_MeshSource] = []
+    instancers: list[_Instancer] = []
+    it = iter(Usd.PrimRange(root, predicate))
+    for p in it:
+        if p.IsA(UsdGeom.PointInstancer):
+            it.PruneChildren()
+            if _renderable(p):
+                instancers.append(_Instancer.of(p, predicate, cage_paths, path))
+            continue
+        if p.IsA(UsdGeom.Mesh) and _renderable(p):
+            sources.append(_mesh_source(p, skinned.get(str(p.GetPath())), cage_paths))
+    return sources, instancers
+
+
+class _Instancer:
+    """A ``UsdGeom.PointInstancer``: its prototypes' meshes (and nested instancers), placed per
+    instance at each time code with ``ComputeInstanceTransformsAtTime``; ``invisibleIds`` and
+    inactive ids are masked with ``ComputeMaskAtTime``."""
+
+    def __init__(self, prim, prototypes, path):
+        self.prim = prim
+        self.prototypes = prototypes  # [(root prim, [_MeshSource], [_Instancer])]
+        self.stage_path = path
+
+    @classmethod
+    def of(cls, prim, predicate, cage_paths, path) -> _Instancer:
+        from pxr import Usd, UsdGeom
+
+        prototypes = []
+        for target in UsdGeom.PointInstancer(prim).GetPrototypesRel().GetForwardedTargets():
+            proto = prim.GetStage().GetPrimAtPath(target)
+            meshes, nested = [], []
+            if proto and proto.IsValid():
+                it = iter(Usd.PrimRange(proto, predicate))
+                for p in it:
+                    if p.IsA(UsdGeom.PointInstancer):
+                        it.PruneChildren()
+                        if _renderable(p):
+                            nested.append(cls.of(p, predicate, cage_paths, path))
+                        continue
+                    if p.IsA(UsdGeom.Mesh) and _renderable(p):
+                        meshes.append(_mesh_source(p, None, cage_paths))
+            else:
+                log.warning("%s: %s names a missing prototype %s", path, prim.GetPath(), target)
+            prototypes.append((proto, meshes, nested))
+        return cls(prim, prototypes, path)
+
+    def entries(self, t: float, xform_cache, parent=None, label: str = ""):
+        """``(mesh source, local-to-world (4,4) row-vector, range name)`` of every drawn instance."""
+        from pxr import UsdGeom
+
+        if UsdGeom.Imageable(self.prim).ComputeVisibility(t) == UsdGeom.Tokens.invisible:
+            return
+        pi = UsdGeom.PointInstancer(self.prim)
+        if parent is None:
+            parent = np.array(xform_cache.GetLocalToWorldTransform(self.prim), np.float64)
+        proto_indices = np.asarray(pi.GetProtoIndicesAttr().Get(t) or [], np.int64)
+        if not len(proto_indices):
+            return
+        xforms = pi.ComputeInstanceTransformsAtTime(
+            t, t, UsdGeom.PointInstancer.IncludeProtoXform, UsdGeom.PointInstancer.IgnoreMask
+        )
+        if xforms is None or len(xforms) != len(proto_indices):
+            raise StageError(
+                f"{self.stage_path}: PointInstancer {self.prim.GetPath()} at frame {_fmt_time(t)} "
+                "has positions/orientations/scales that do not match its protoIndices; fix the "
+                "instancer"
+            )
+        bad = (proto_indices < 0) | (proto_indices >= len(self.prototypes))
+        if bad.any():
+            raise StageError(
+                f"{self.stage_path}: PointInstancer {self.prim.GetPath()} at frame {_fmt_time(t)} "
+                f"indexes prototype {int(proto_indices[bad][0])} of {len(self.prototypes)}; fix "
+                "its protoIndices"
+            )
+        mask = pi.ComputeMaskAtTime(t)
+        ids = pi.GetIdsAttr().Get(t)
+        ids = list(ids) if ids is not None and len(ids) == len(proto_indices) else None
+        matrices = np.asarray(xforms, np.float64).reshape(-1, 4, 4)
+        name = f"{label}{self.prim.GetPath()}"
+        for i, k in enumerate(proto_indices):
+            if mask is not None and len(mask) and not mask[i]:
+                continue
+            proto, meshes, nested = self.prototypes[k]
+            if not proto or not proto.IsValid():
+                continue
+            instance = matrices[i] @ parent
+            tag = f"{name}[{ids[i] if ids is not None else i}]"
+            for src in meshes:
+                if UsdGeom.Imageable(src.prim).ComputeVisibility(t) == UsdGeom.Tokens.invisible:
+                    continue
+                rel, _ = xform_cache.ComputeRelativeTransform(src.prim, proto)
+                yield src, np.array(rel, np.float64) @ instance, f"{tag}{src.path}"
+            for inner in nested:
+                rel, _ = xform_cache.ComputeRelativeTransform(inner.prim, proto)
+                yield from inner.entries(t, xform_cache, np.array(rel, np.float64) @ instance, tag)
 
 
 def _resolve_camera(stage, path: Path, camera: str | None) -> tuple[str | None, str]:
