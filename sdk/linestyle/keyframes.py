@@ -13,6 +13,10 @@ keyframe set". ``ease=True`` replaces the linear blend weight by smoothstep for 
 >>> keys.at(20).tolist(), keys.at(20, extrapolate="linear").tolist()
 ([1.0, 1.0], [2.0, 2.0])
 
+Every keyframe belongs to a *line set* (:mod:`linestyle.linesets`; ``line_set=""`` is the default
+set, everything no set claims): two sets may have keyframes at the same frame, and interpolation
+runs over one set at a time (:meth:`Keyframes.of_set`).
+
 A :class:`Keyframes` is stored in a shot's sidecar layer by :mod:`linestyle.usd` and in JSON by
 :meth:`Keyframes.to_json`; both keep the codes as float32 bit for bit, so every process of a render
 farm interpolates the same codes.
@@ -57,6 +61,10 @@ def file_sha256(path: str | os.PathLike) -> str:
 
 def _fmt_time(t: float) -> str:
     return str(int(t)) if float(t).is_integer() else f"{t:g}"
+
+
+def _in_set(line_set: str) -> str:
+    return f" of line set {line_set!r}" if line_set else ""
 
 
 def check_time_in_range(t: float, first: float, last: float, source: str = "the shot") -> float:
@@ -126,6 +134,7 @@ class Keyframe:
     report : the embedding report (loss, iterations, seconds, method) as a JSON-able dict, or None.
     appearance : the keyframe's stroke appearance as a JSON-able dict
         (:meth:`linestyle.strokes.appearance.Appearance.to_dict`), or None (not learned).
+    line_set : the line set the keyframe belongs to ("" = the default set).
     """
 
     time: float
@@ -134,6 +143,7 @@ class Keyframe:
     drawing_hash: str | None = None
     report: dict | None = None
     appearance: dict | None = None
+    line_set: str = ""
 
     def __eq__(self, other) -> bool:
         if not isinstance(other, Keyframe):
@@ -146,6 +156,7 @@ class Keyframe:
             and self.drawing_hash == other.drawing_hash
             and self.report == other.report
             and self.appearance == other.appearance
+            and self.line_set == other.line_set
         )
 
     __hash__ = None  # mutable-looking numpy payload: not hashable
@@ -158,6 +169,7 @@ class Keyframe:
             "drawing_hash": self.drawing_hash,
             "report": self.report,
             "appearance": self.appearance,
+            "line_set": self.line_set,
         }
 
 
@@ -196,7 +208,15 @@ class Keyframes:
         if isinstance(keys, Mapping):
             for t, value in keys.items():
                 if isinstance(value, Keyframe):
-                    self.add(t, value.code, value.drawing, value.drawing_hash, value.report)
+                    self.add(
+                        t,
+                        value.code,
+                        value.drawing,
+                        value.drawing_hash,
+                        value.report,
+                        value.appearance,
+                        line_set=value.line_set,
+                    )
                 else:
                     self.add(t, value)
         else:
@@ -206,7 +226,15 @@ class Keyframes:
                         f"expected Keyframe objects or a {{time: code}} mapping, got "
                         f"{type(key).__name__}"
                     )
-                self.add(key.time, key.code, key.drawing, key.drawing_hash, key.report)
+                self.add(
+                    key.time,
+                    key.code,
+                    key.drawing,
+                    key.drawing_hash,
+                    key.report,
+                    key.appearance,
+                    line_set=key.line_set,
+                )
 
     # -- properties ---------------------------------------------------------------------------
     @staticmethod
@@ -236,8 +264,19 @@ class Keyframes:
 
     @property
     def times(self) -> list[float]:
-        """Keyframe time codes, increasing."""
+        """Keyframe time codes, increasing (a time repeats when several line sets key it)."""
         return [k.time for k in self._keys]
+
+    @property
+    def line_sets(self) -> list[str]:
+        """The line sets that have keyframes here, sorted ("" = the default set)."""
+        return sorted({k.line_set for k in self._keys})
+
+    def of_set(self, line_set: str = "") -> Keyframes:
+        """The keyframes of one line set (same interpolation settings)."""
+        out = Keyframes(z_dim=self._z_dim, extrapolate=self.extrapolate, ease=self.ease)
+        out._keys = [k for k in self._keys if k.line_set == line_set]
+        return out
 
     @property
     def codes(self) -> np.ndarray:
@@ -256,27 +295,35 @@ class Keyframes:
     def __bool__(self) -> bool:
         return bool(self._keys)
 
-    def _index(self, t: float) -> int | None:
+    def _index(self, t: float, line_set: str = "") -> int | None:
         t = float(t)
         for i, key in enumerate(self._keys):
-            if abs(key.time - t) < TIME_EPS:
+            if abs(key.time - t) < TIME_EPS and key.line_set == line_set:
                 return i
         return None
 
-    def __contains__(self, t) -> bool:
+    @staticmethod
+    def _lookup(key) -> tuple[float, str]:
+        """``t`` (the default set) or ``(t, line_set)``."""
+        if isinstance(key, tuple) and len(key) == 2:
+            return key[0], Keyframes._line_set(key[1])
+        return key, ""
+
+    def __contains__(self, key) -> bool:
         try:
-            return self._index(t) is not None
-        except (TypeError, ValueError):
+            return self._index(*self._lookup(key)) is not None
+        except (TypeError, ValueError, KeyframeError):
             return False
 
-    def __getitem__(self, t: float) -> Keyframe:
-        i = self._index(t)
+    def __getitem__(self, key) -> Keyframe:
+        """The keyframe at ``t`` of the default set, or at ``(t, line_set)``."""
+        i = self._index(*self._lookup(key))
         if i is None:
-            raise KeyError(t)
+            raise KeyError(key)
         return self._keys[i]
 
-    def get(self, t: float, default=None) -> Keyframe | None:
-        i = self._index(t)
+    def get(self, t: float, default=None, line_set: str = "") -> Keyframe | None:
+        i = self._index(t, line_set)
         return default if i is None else self._keys[i]
 
     def items(self) -> list[tuple[float, np.ndarray]]:
@@ -295,7 +342,9 @@ class Keyframes:
     __hash__ = None
 
     def __repr__(self) -> str:
-        times = ", ".join(_fmt_time(t) for t in self.times)
+        times = ", ".join(
+            _fmt_time(k.time) + (f"@{k.line_set}" if k.line_set else "") for k in self._keys
+        )
         extra = f", extrapolate={self.extrapolate!r}" if self.extrapolate != "hold" else ""
         extra += ", ease=True" if self.ease else ""
         return f"Keyframes([{times}], z_dim={self.z_dim}{extra})"
@@ -342,13 +391,17 @@ class Keyframes:
         drawing_hash: str | None = None,
         report=None,
         appearance=None,
+        *,
+        line_set: str = "",
     ) -> Keyframe | None:
-        """Set the keyframe at ``t`` (replacing one already there); return the replaced one or None.
+        """Set the keyframe of ``line_set`` at ``t`` (replacing one already there); return the
+        replaced one or None.
 
         ``appearance``: the stroke appearance learned from the drawing (a JSON-able dict or an
         :class:`~linestyle.strokes.appearance.Appearance`), stored beside the code."""
         t = self._time(t)
         arr = self._code(code, t)
+        line_set = self._line_set(line_set)
         key = Keyframe(
             time=t,
             code=arr,
@@ -356,39 +409,63 @@ class Keyframes:
             drawing_hash=drawing_hash or None,
             report=_normalise_report(report),
             appearance=_normalise_appearance(appearance),
+            line_set=line_set,
         )
         if self._z_dim is None:
             self._z_dim = int(arr.size)
-        i = self._index(t)
+        i = self._index(t, line_set)
         if i is not None:
             old = self._keys[i]
             self._keys[i] = Keyframe(
-                old.time, arr, key.drawing, key.drawing_hash, key.report, key.appearance
+                old.time,
+                arr,
+                key.drawing,
+                key.drawing_hash,
+                key.report,
+                key.appearance,
+                line_set=line_set,
             )
             return old
         self._keys.append(key)
-        self._keys.sort(key=lambda k: k.time)
+        self._keys.sort(key=lambda k: (k.time, k.line_set))
         return None
 
-    def replace(self, t: float, code, drawing=None, drawing_hash=None, report=None) -> Keyframe:
-        """Replace the existing keyframe at ``t``; return the old one (KeyframeError if none)."""
-        if self._index(self._time(t)) is None:
-            raise KeyframeError(
-                f"no keyframe at frame {_fmt_time(float(t))} to replace; {self._have()}"
-            )
-        return self.add(t, code, drawing, drawing_hash, report)
+    @staticmethod
+    def _line_set(name) -> str:
+        if name is None or name == "default":
+            return ""
+        if not isinstance(name, str):
+            raise KeyframeError(f"line set {name!r} is not a name")
+        return name
 
-    def remove(self, t: float) -> Keyframe:
-        """Delete the keyframe at ``t`` and return it (KeyframeError if there is none)."""
-        i = self._index(self._time(t))
+    def replace(
+        self, t: float, code, drawing=None, drawing_hash=None, report=None, *, line_set: str = ""
+    ) -> Keyframe:
+        """Replace the existing keyframe at ``t``; return the old one (KeyframeError if none)."""
+        line_set = self._line_set(line_set)
+        if self._index(self._time(t), line_set) is None:
+            raise KeyframeError(
+                f"no keyframe at frame {_fmt_time(float(t))}{_in_set(line_set)} to replace; "
+                f"{self._have()}"
+            )
+        return self.add(t, code, drawing, drawing_hash, report, line_set=line_set)
+
+    def remove(self, t: float, line_set: str = "") -> Keyframe:
+        """Delete the keyframe of ``line_set`` at ``t`` and return it (KeyframeError if none)."""
+        line_set = self._line_set(line_set)
+        i = self._index(self._time(t), line_set)
         if i is None:
-            raise KeyframeError(f"no keyframe at frame {_fmt_time(float(t))}; {self._have()}")
+            raise KeyframeError(
+                f"no keyframe at frame {_fmt_time(float(t))}{_in_set(line_set)}; {self._have()}"
+            )
         return self._keys.pop(i)
 
     def _have(self) -> str:
         if not self._keys:
             return "there are no keyframes"
-        return "keyframes are at " + ", ".join(_fmt_time(t) for t in self.times)
+        return "keyframes are at " + ", ".join(
+            _fmt_time(k.time) + (f" ({k.line_set})" if k.line_set else "") for k in self._keys
+        )
 
     # -- checks -------------------------------------------------------------------------------
     def check_z_dim(self, z_dim: int, source: str = "the model") -> None:
@@ -423,6 +500,12 @@ class Keyframes:
         if not self._keys:
             raise KeyframeError(
                 "no keyframes: add one (linestyle keyframes add STAGE --frame T --drawing D.png)"
+            )
+        if len({k.line_set for k in self._keys}) > 1:
+            names = ", ".join(s or "default" for s in self.line_sets)
+            raise KeyframeError(
+                f"keyframes of several line sets ({names}): interpolate one set at a time "
+                "(keys.of_set(name)) or render with line sets"
             )
         extrapolate = self.extrapolate if extrapolate is None else extrapolate
         if extrapolate not in EXTRAPOLATE:
@@ -497,6 +580,7 @@ class Keyframes:
                     item.get("drawing_hash"),
                     item.get("report"),
                     item.get("appearance"),
+                    line_set=item.get("line_set") or "",
                 )
         except KeyframeError as exc:
             raise KeyframeError(f"{source}: {exc}") from None

@@ -27,6 +27,15 @@ _frame_option = click.option(
 )
 
 
+_line_set_option = click.option(
+    "--line-set",
+    "line_set",
+    default=None,
+    metavar="NAME",
+    help="Line set the keyframe belongs to (default: the default set, everything no set claims).",
+)
+
+
 def _fmt(t: float) -> str:
     return str(int(t)) if float(t).is_integer() else f"{t:g}"
 
@@ -45,6 +54,8 @@ def keyframes() -> None:
       linestyle keyframes add shot.usdc --frame 84 --code z84.npy
       linestyle keyframes list shot.usdc
       linestyle keyframes remove shot.usdc --frame 18
+      linestyle keyframes line-set shot.usdc hero /Root/Characters/Hero
+      linestyle keyframes add shot.usdc --frame 18 --drawing hero18.png --line-set hero
     """
 
 
@@ -72,6 +83,7 @@ def list_command(stage: Path, sidecar: Path | None, as_json: bool) -> None:
                 "shot": str(style.shot),
                 "sidecar": str(style.sidecar) if style.sidecar else None,
                 "settings": style.settings.to_dict(),
+                "line_sets": style.settings.line_sets or {},
                 "keyframes": style.keyframes.to_dict(),
             }
         click.echo(json.dumps(payload, indent=2))
@@ -91,13 +103,17 @@ def list_command(stage: Path, sidecar: Path | None, as_json: bool) -> None:
             f"stroke style {s.stroke_style}" if s.stroke_style else None,
         ]
         click.echo("  " + ", ".join(p for p in parts if p))
+    for name, paths in (s.line_sets or {}).items():
+        n = sum(1 for k in keys if k.line_set == name)
+        click.echo(f"  line set {name}: {', '.join(paths)}  ({n} keyframe(s))")
     for key in keys:
         norm = float(np.linalg.norm(key.code))
         source = key.drawing or "code"
         extra = ""
         if key.report and "final_loss" in key.report:
             extra = f"  loss {key.report['final_loss']:.4g}"
-        click.echo(f"  frame {_fmt(key.time):>6}  |z| {norm:8.4f}  {source}{extra}")
+        where_set = f"  [{key.line_set}]" if key.line_set else ""
+        click.echo(f"  frame {_fmt(key.time):>6}  |z| {norm:8.4f}  {source}{extra}{where_set}")
 
 
 def _load_model(model_path: Path | None):
@@ -117,8 +133,9 @@ def _load_model(model_path: Path | None):
         ) from None
 
 
-def _embed(seq, t: float, drawing_path: Path, model, size):
-    """Embed a drawing at frame ``t`` with the model: (code, report as dict)."""
+def _embed(seq, t: float, drawing_path: Path, model, size, line_sets=None, line_set=None):
+    """Embed a drawing at frame ``t`` with the model: (code, report as dict). With a line set, on
+    that set's maps only (ink off the set is ignored, with a one-line notice)."""
     from ..errors import BundleError, DrawingError
     from ..imaging import read_drawing
 
@@ -133,8 +150,16 @@ def _embed(seq, t: float, drawing_path: Path, model, size):
             "geometry maps are not available in this build, so drawings cannot be embedded; "
             "pass --code code.npy"
         ) from None
-    maps = geometry_maps(seq, t, size=size)
     drawing = read_drawing(drawing_path, size=size)
+    if line_set:
+        from ..linesets import embed_at
+
+        try:
+            z, report, _ = embed_at(seq, model, t, drawing, line_sets, line_set, size)
+        except DrawingError as exc:
+            raise DrawingError(f"{drawing_path}: frame {_fmt(t)}: {exc}") from None
+        return z, report.as_dict() if hasattr(report, "as_dict") else report
+    maps = geometry_maps(seq, t, size=size)
     result = model.embed(drawing, maps)
     code, report = result if isinstance(result, tuple) else (result, None)
     if report is not None and hasattr(report, "as_dict"):
@@ -204,6 +229,7 @@ def _read_code(path: Path):
     default=None,
     help="Outside the keyframes: hold the end codes or extrapolate linearly.",
 )
+@_line_set_option
 @_sidecar_option
 def add_command(
     stage,
@@ -216,14 +242,20 @@ def add_command(
     stroke_style,
     ease,
     extrapolate,
+    line_set,
     sidecar,
 ) -> None:
     """Add (or replace) the keyframe at --frame, from a drawing or a stored code.
+
+    With --line-set NAME the keyframe belongs to that line set (`linestyle keyframes line-set`):
+    its drawing is embedded on the set's own maps, with the rest of the scene as background, and
+    ink that lies off the set is ignored (a one-line notice says how much).
 
     \b
     Examples:
       linestyle keyframes add shot.usdc --frame 18 --drawing key18.png --model bundle/
       linestyle keyframes add shot.usdc --frame 84 --code z84.npy --ease
+      linestyle keyframes add shot.usdc --frame 18 --drawing hero18.png --line-set hero
     """
     from ..errors import KeyframeError
     from ..keyframes import Keyframes, check_time_in_range, file_sha256
@@ -234,6 +266,10 @@ def add_command(
         raise click.UsageError("give exactly one of --drawing D.png or --code code.npy")
     style = load_style(stage, sidecar=sidecar) if (sidecar is None or sidecar.exists()) else None
     keys = style.keyframes.copy() if style is not None else Keyframes()
+    from ..linesets import LineSets, display_name
+
+    line_sets = LineSets(style.settings.line_sets if style is not None else None)
+    set_key = line_sets.check(line_set, str(stage)) if line_set is not None else ""
     stored_model = style.settings.model if style is not None else None
     size_wh = parse_size_option(size) if size else None
     model = None
@@ -256,9 +292,14 @@ def add_command(
         t = seq.check_time(frame)  # embedding needs the geometry of an actual frame
         embed_size = size_wh or (style.settings.size if style and style.settings.size else None)
         embed_size = embed_size or tuple(int(v) for v in model.size)
-        code, report = _embed(seq, t, drawing, model, embed_size)
+        code, report = _embed(seq, t, drawing, model, embed_size, line_sets, set_key)
         previous = keys.add(
-            t, code, drawing=drawing.resolve(), drawing_hash=file_sha256(drawing), report=report
+            t,
+            code,
+            drawing=drawing.resolve(),
+            drawing_hash=file_sha256(drawing),
+            report=report,
+            line_set=set_key,
         )
         size_wh = size_wh or embed_size
     else:
@@ -269,7 +310,7 @@ def add_command(
                 f"{int(model.z_dim)} (z_dim); embed the drawing with this model"
             )
         try:
-            previous = keys.add(frame, code)
+            previous = keys.add(frame, code, line_set=set_key)
         except KeyframeError as exc:
             raise KeyframeError(f"{code_path}: {exc}") from None
     if ease is not None:
@@ -287,14 +328,18 @@ def add_command(
         z_dim=int(model.z_dim) if model is not None else None,
     )
     verb = "replaced" if previous is not None else "added"
-    click.echo(f"{verb} keyframe at frame {_fmt(frame)} in {path} ({len(keys)} keyframe(s))")
+    of_set = f" of line set {display_name(set_key)}" if set_key else ""
+    click.echo(
+        f"{verb} keyframe at frame {_fmt(frame)}{of_set} in {path} ({len(keys)} keyframe(s))"
+    )
 
 
 @keyframes.command("remove")
 @click.argument("stage", type=click.Path(path_type=Path))
 @_frame_option
+@_line_set_option
 @_sidecar_option
-def remove_command(stage: Path, frame: float, sidecar: Path | None) -> None:
+def remove_command(stage: Path, frame: float, line_set: str | None, sidecar: Path | None) -> None:
     """Remove the keyframe at --frame (the sidecar stays, possibly with no keyframes).
 
     \b
@@ -308,12 +353,78 @@ def remove_command(stage: Path, frame: float, sidecar: Path | None) -> None:
     if style is None:
         raise KeyframeError(f"{stage}: has no keyframes to remove")
     keys = style.keyframes.copy()
+    from ..linesets import LineSets
+
+    key = LineSets(style.settings.line_sets).check(line_set, str(stage)) if line_set else ""
     try:
-        keys.remove(frame)
+        keys.remove(frame, key)
     except KeyframeError as exc:
         raise KeyframeError(f"{style.sidecar or style.shot}: {exc}") from None
     path = save_keyframes(stage, keys, sidecar if sidecar is not None else style.sidecar)
     click.echo(f"removed keyframe at frame {_fmt(frame)} from {path} ({len(keys)} left)")
+
+
+@keyframes.command("line-set")
+@click.argument("stage", type=click.Path(path_type=Path))
+@click.argument("name", required=False)
+@click.argument("paths", nargs=-1)
+@click.option(
+    "--remove", is_flag=True, help="Remove the line set NAME (it must have no keyframes)."
+)
+@_sidecar_option
+def line_set_command(stage, name, paths, remove, sidecar) -> None:
+    """Define, replace, remove or list the line sets of STAGE.
+
+    A line set is a name and prim paths (every mesh at or under them) or collection paths
+    (/Root.collection:heroes); it is drawn in the style of its own keyframes (`keyframes add
+    --line-set NAME`) with the rest of the scene occluding it, and rendered as a layer of its own
+    (`linestyle render --line-sets`). Meshes no set claims form the default set. Without NAME the
+    sets are listed.
+
+    \b
+    Examples:
+      linestyle keyframes line-set shot.usdc hero /Root/Characters/Hero
+      linestyle keyframes line-set shot.usdc props /Root/Props/Cup /Root.collection:props
+      linestyle keyframes line-set shot.usdc props --remove
+      linestyle keyframes line-set shot.usdc
+    """
+    from ..errors import KeyframeError
+    from ..keyframes import Keyframes
+    from ..linesets import LineSets, check_name
+    from ..stage import open_stage
+    from ..usd import load_style, save_keyframes
+
+    style = load_style(stage, sidecar=sidecar) if (sidecar is None or sidecar.exists()) else None
+    sets = LineSets(style.settings.line_sets if style is not None else None)
+    keys = style.keyframes.copy() if style is not None else Keyframes()
+    if name is None:
+        if not sets:
+            click.echo(f"{stage}: no line sets (one style for the whole shot)")
+        for n in sets.names:
+            click.echo(f"{n}: {' '.join(sets[n])}")
+        return
+    check_name(name)
+    if remove:
+        if paths:
+            raise click.UsageError("give either paths or --remove, not both")
+        held = [k for k in keys if k.line_set == name]
+        if held:
+            raise KeyframeError(
+                f"{stage}: line set {name!r} has {len(held)} keyframe(s); remove them first "
+                f"(`linestyle keyframes remove {stage} --frame {_fmt(held[0].time)} --line-set "
+                f"{name}`)"
+            )
+        sets.remove(name)
+        verb = "removed"
+    else:
+        if not paths:
+            raise click.UsageError(f"give the prim or collection paths of line set {name!r}")
+        verb = "replaced" if name in sets.names else "defined"
+        sets.define(name, paths)
+        shot = style.shot if style is not None else stage
+        sets.assign(open_stage(shot))  # every path must exist; a mesh in one set only
+    path = save_keyframes(stage, keys, sidecar, line_sets=sets)
+    click.echo(f"{verb} line set {name} in {path} ({len(sets)} set(s))")
 
 
 command = keyframes

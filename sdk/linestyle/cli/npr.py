@@ -71,6 +71,15 @@ def parse_levels(values: tuple[str, ...]) -> dict[str, int]:
 @click.option("--size", default="512", show_default=True, metavar="N|WxH", help="Image size.")
 @camera_option
 @click.option("--prim", default=None, metavar="PRIM", help="Only meshes under this prim.")
+@click.option(
+    "--line-set",
+    "line_set_items",
+    multiple=True,
+    metavar="SET=LIST",
+    help="Draw line set SET (from the sidecar; 'default' = everything else) with these families, "
+    "the rest of the scene occluding it; writes the composite plus SET/npr_<frame>.png layers. "
+    "Sets not given use --lines. Repeatable.",
+)
 @renderer_option
 def npr_command(
     stage: Path,
@@ -84,6 +93,7 @@ def npr_command(
     camera: str | None,
     prim: str | None,
     renderer: str,
+    line_set_items: tuple[str, ...] = (),
 ) -> None:
     """Draw contours, suggestive contours, ridges, valleys, apparent ridges and creases of a shot.
 
@@ -95,6 +105,7 @@ def npr_command(
     Examples:
       linestyle npr examples/shots/teapot_turntable.usdc -o out/npr --frames 0:11 --svg
       linestyle npr shot.usd -o out/npr --lines contours,ridges,valleys --level ridges=2 --size 1024
+      linestyle npr shot.usd -o out/npr --line-set hero=contours --line-set default=contours,ridges
     """
     from .. import npr
     from ..imaging import atomic_write, write_drawing
@@ -114,6 +125,16 @@ def npr_command(
     selection = {f: levels.get(f, 0) for f in families}
     if "contours" in families:
         selection.setdefault("boundaries", levels.get("contours", 0))
+    if line_set_items:
+        if prim is not None:
+            raise ConfigError(
+                "--prim and --line-set: line sets draw a part of the shot with the whole scene "
+                "occluding it; drop --prim"
+            )
+        _npr_line_sets(
+            seq, stage, out, times, size_wh, line_set_items, selection, levels, svg, width, renderer
+        )
+        return
     out.mkdir(parents=True, exist_ok=True)
     with progress(times, label="npr", length=len(times)) as bar:
         for t in bar:
@@ -127,6 +148,56 @@ def npr_command(
                 with atomic_write(out / f"{stem}.svg", "w") as handle:
                     handle.write(npr.to_svg(drawn, width=width))
     log.info("%s: %d frame(s) written to %s", stage, len(times), out)
+
+
+def _npr_line_sets(seq, stage, out, times, size_wh, items, selection, levels, svg, width, renderer):
+    from ..imaging import atomic_write
+    from ..linesets import LineSets, npr_line_sets
+    from ..linesets_io import lines_svg
+    from ..npr.extract import check_lines
+
+    sets = LineSets.of_shot(stage)
+    selections = {"*": selection}
+    for item in items:
+        name, sep, fams = item.partition("=")
+        name = name.strip()
+        if not sep or not fams.strip():
+            raise ConfigError(f"--line-set {item!r} is not SET=FAMILIES (e.g. hero=contours)")
+        sets.check(name, str(stage))
+        chosen = check_lines(fams)
+        selections[name] = {f: levels.get(f, 0) for f in chosen}
+    out.mkdir(parents=True, exist_ok=True)
+    with progress(times, label="npr line sets", length=len(times)) as bar:
+        for t in bar:
+            frame, lines = npr_line_sets(seq, t, size_wh, sets, selections, renderer, width)
+            stem = f"npr_{_frame_stem(t)}"
+            _write_npr_layers(out, stem, frame)
+            if svg:
+                with atomic_write(out / f"{stem}.svg", "w") as handle:
+                    handle.write(lines_svg(lines, size_wh, frame.order, width))
+    log.info(
+        "%s: %d frame(s) of %d line set(s) written to %s", stage, len(times), len(sets.keys), out
+    )
+
+
+def _write_npr_layers(out: Path, stem: str, frame) -> None:
+    import json
+
+    from ..imaging import atomic_write, write_drawing
+
+    write_drawing(out / f"{stem}.png", frame.composite)
+    for name, ink in frame.layers.items():
+        write_drawing(out / name / f"{stem}.png", ink, transparent=True)
+    with atomic_write(out / f"{stem}.layers.json", "w") as f:
+        json.dump(
+            {
+                "time": frame.time,
+                "order": frame.order,
+                "layers": {n: f"{n}/{stem}.png" for n in frame.layers},
+            },
+            f,
+            indent=1,
+        )
 
 
 command = npr_command

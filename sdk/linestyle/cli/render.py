@@ -177,6 +177,14 @@ def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path |
     "at keyframes); a farm chunk replays at most N-1 frames before its first to match one run.",
 )
 @json_option
+@click.option(
+    "--line-sets",
+    "line_sets",
+    is_flag=True,
+    help="Draw each line set of the sidecar in its own keyframes' style, with the rest of the "
+    "scene occluding it: the composite plus a PNG layer per set (OUT/<set>/), SVG groups and USD "
+    "curve scopes.",
+)
 def render_command(
     stage,
     out,
@@ -199,6 +207,7 @@ def render_command(
     boil=False,
     stroke_reset=48,
     as_json=False,
+    line_sets=False,
 ):
     """Render every frame of STAGE in the style of its keyframes.
 
@@ -213,6 +222,7 @@ def render_command(
       linestyle render shot.usd -o out/ --keyframe 12=key12.png --keyframe 40=key40.png --step 2
       linestyle render shot.usd -o out/ --frames 1:24 --resume      # one farm chunk
       linestyle render shot.usd -o out/ --stroke-style brushy --svg --usd-curves out/lines.usda
+      linestyle render shot.usd -o out/ --line-sets --svg     # a layer per line set
     """
     from ..imaging import write_drawing
     from ..manifest import check_manifest, keyframes_digest, versions, write_manifest
@@ -258,6 +268,42 @@ def render_command(
     # and recorded in the manifest.
     with Rasterizer(size, renderer) as probe_raster:
         backend = probe_raster.backend
+    if line_sets:
+        from ..errors import ConfigError
+        from ..linesets import LineSets
+
+        if pairs:
+            raise ConfigError(
+                "--keyframe cannot be combined with --line-sets: add each set's keyframes with "
+                "`linestyle keyframes add STAGE --frame T --drawing D.png --line-set NAME`"
+            )
+        sets = LineSets.of_shot(stage)
+        if not sets:
+            raise ConfigError(
+                f"{stage}: no line sets in the sidecar; define them with `linestyle keyframes "
+                "line-set STAGE NAME /Root/Prim`"
+            )
+        _render_line_sets(
+            seq,
+            model,
+            sets,
+            out,
+            size,
+            times,
+            step,
+            style,
+            resume,
+            backend,
+            batch,
+            stroke_style,
+            svg,
+            usd_curves,
+            boil,
+            preview,
+            as_json,
+            transparent,
+        )
+        return
     keys = None
     if pairs:
 
@@ -394,6 +440,136 @@ def render_command(
             "replayed": replayed,
             "seconds": round(elapsed, 3),
             "preview": str(preview) if preview else None,
+            "usd_curves": str(usd_curves) if usd_curves else None,
+            "settings": settings,
+            "stats": stats.as_dict(),
+        },
+        as_json,
+    )
+
+
+def _render_line_sets(
+    seq,
+    model,
+    sets,
+    out,
+    size,
+    times,
+    step,
+    style,
+    resume,
+    renderer,
+    batch,
+    stroke_style,
+    svg,
+    usd_curves,
+    boil,
+    preview,
+    as_json=False,
+    transparent=False,
+):
+    """``render --line-sets``: composite + a layer per set, per frame (see linestyle.linesets_io)."""
+    from ..errors import ConfigError
+    from ..imaging import read_drawing
+    from ..linesets import render_line_sets
+    from ..linesets_io import LineSetStrokes, layer_path, write_frame_layers
+    from ..manifest import check_manifest, keyframes_digest, versions, write_manifest
+    from ..render import RenderStats, frame_filename, hold_times, model_fingerprint
+    from ..usd import load_keyframes
+
+    if transparent:
+        raise ConfigError(
+            "--transparent with --line-sets: the layers OUT/<set>/ are already transparent PNGs"
+        )
+    names = sets.assign(seq).names
+    stored = load_keyframes(seq.path)
+    settings = {
+        "model": model_fingerprint(model),
+        "keyframes": keyframes_digest(stored) if stored is not None and len(stored) else None,
+        "keyframe_sets": [k.line_set for k in stored] if stored is not None else [],
+        "line_sets": sets.to_dict(),
+        "style": style,
+        "stroke_style": stroke_style,
+        "svg": bool(svg),
+        "boil": bool(boil) if (stroke_style or svg or usd_curves) else None,
+        "size": list(size),
+        "step": int(step),
+        "camera": seq.camera_path,
+        "renderer": renderer,
+        "versions": versions(),
+    }
+    changed = check_manifest(out, settings, resume)
+    if changed:
+        log.warning("%s: re-rendering with changed settings (%s)", out, ", ".join(changed))
+    write_manifest(out, settings)
+    stats = RenderStats()
+    todo = times
+    if resume:
+        todo = [
+            t
+            for t in times
+            if not (
+                (out / frame_filename(t)).is_file()
+                and all(layer_path(out, n, t).is_file() for n in names)
+            )
+        ]
+        skipped = len(times) - len(todo)
+        if skipped and not quiet():
+            click.echo(f"resume: {skipped} of {len(times)} frames already written", err=True)
+    start = time.perf_counter()
+    written = 0
+    if todo:
+        holds = hold_times(seq, todo, step)
+        needed = sorted(set(holds.values()))
+        vector = None
+        if stroke_style or svg or usd_curves:
+            vector = LineSetStrokes(
+                seq,
+                size,
+                names,
+                stroke_style,
+                out if svg else None,
+                usd_curves,
+                boil,
+                renderer,
+                holds,
+            )
+        frames_iter = render_line_sets(
+            seq,
+            model,
+            sets,
+            size=size,
+            times=needed,
+            renderer=renderer,
+            batch=batch,
+            style=style,
+            stats=stats,
+        )
+        with progress(length=len(todo), label="rendering line sets") as bar:
+            for frame in frames_iter:
+                if vector is not None:
+                    frame = vector.frame(frame)
+                for u in (u for u in todo if holds[u] == frame.time):
+                    write_frame_layers(out, u, frame.composite, frame.layers, frame.order)
+                    written += 1
+                    bar.update(1)
+        if vector is not None:
+            vector.finish(todo)
+    elapsed = time.perf_counter() - start
+    if preview is not None:
+        _write_preview(
+            preview, [read_drawing(out / frame_filename(t)) for t in times], seq.fps, step
+        )
+    fps = written / elapsed if elapsed > 0 and written else 0.0
+    echo_result(
+        f"wrote {written} frames with {len(names)} line-set layers ({', '.join(names)}) to "
+        f"{out} ({fps:.1f} frames/s)",
+        {
+            "output": str(out),
+            "frames": written,
+            "line_sets": names,
+            "skipped": len(times) - len(todo),
+            "seconds": round(elapsed, 3),
             "usd_curves": str(usd_curves) if usd_curves else None,
             "settings": settings,
             "stats": stats.as_dict(),

@@ -56,6 +56,8 @@ DRAWINGS_ATTR = "lineStyle:keyframes:drawings"
 HASHES_ATTR = "lineStyle:keyframes:drawingHashes"
 REPORTS_ATTR = "lineStyle:keyframes:reports"
 APPEARANCES_ATTR = "lineStyle:keyframes:appearances"
+KEY_LINE_SETS_ATTR = "lineStyle:keyframes:lineSets"  # per keyframe: its line set ("" = default)
+LINE_SETS_ATTR = "lineStyle:lineSets"  # JSON {name: [prim or collection paths]}
 
 # Fallback values, identical to usd_plugin/schema.usda (used when the plugin is not registered).
 FALLBACKS = {
@@ -72,6 +74,8 @@ FALLBACKS = {
     HASHES_ATTR: (),
     REPORTS_ATTR: (),
     APPEARANCES_ATTR: (),
+    KEY_LINE_SETS_ATTR: (),
+    LINE_SETS_ATTR: "",
 }
 
 
@@ -93,6 +97,8 @@ def _type_names():
         HASHES_ATTR: t.StringArray,
         REPORTS_ATTR: t.StringArray,
         APPEARANCES_ATTR: t.StringArray,
+        KEY_LINE_SETS_ATTR: t.StringArray,
+        LINE_SETS_ATTR: t.String,
     }
 
 
@@ -104,6 +110,7 @@ class StyleSettings:
     camera: str | None = None  # camera prim path
     size: tuple[int, int] | None = None  # (width, height)
     stroke_style: str | None = None
+    line_sets: dict | None = None  # {name: [paths]} (lineStyle:lineSets), None: no sets
     schema_version: int = SCHEMA_VERSION
     prim: str | None = None  # path of the prim holding the schema
     extra: dict = field(default_factory=dict)
@@ -114,6 +121,7 @@ class StyleSettings:
             "camera": self.camera,
             "size": list(self.size) if self.size else None,
             "stroke_style": self.stroke_style,
+            "line_sets": self.line_sets,
             "schema_version": self.schema_version,
             "prim": self.prim,
         }
@@ -245,10 +253,17 @@ def read_keyframes(prim, source: str | None = None) -> Keyframes:
             f"{where}: {CODES_ATTR} holds {codes.size} values, expected {n} keyframe(s) x "
             f"{code_dim}; the layer is damaged — restore it from version control or re-add them"
         )
-    if n > 1 and np.any(np.diff(times) <= 0):
-        raise KeyframeError(
-            f"{where}: {TIMES_ATTR} is not strictly increasing; the layer is damaged"
-        )
+    key_sets = [str(v) for v in _get(prim, KEY_LINE_SETS_ATTR)]
+    key_sets = (key_sets + [""] * n)[:n]
+    for name in set(key_sets):
+        own = times[[i for i in range(n) if key_sets[i] == name]]
+        if len(own) > 1 and np.any(np.diff(np.sort(own)) <= 0):
+            label = f" of line set {name!r}" if name else ""
+            raise KeyframeError(
+                f"{where}: {TIMES_ATTR}{label} repeats a time; the layer is damaged"
+            )
+    if n > 1 and np.any(np.diff(times) < 0):
+        raise KeyframeError(f"{where}: {TIMES_ATTR} is not increasing; the layer is damaged")
     drawings_attr = prim.GetAttribute(DRAWINGS_ATTR)
     drawings = list(_get(prim, DRAWINGS_ATTR))
     hashes = list(_get(prim, HASHES_ATTR))
@@ -285,7 +300,9 @@ def read_keyframes(prim, source: str | None = None) -> Keyframes:
                     f"({APPEARANCES_ATTR}); re-add the keyframe drawing to learn it again"
                 ) from None
         try:
-            keys.add(float(times[i]), codes[i], drawing, digest, report, appearance)
+            keys.add(
+                float(times[i]), codes[i], drawing, digest, report, appearance, line_set=key_sets[i]
+            )
         except KeyframeError as exc:
             raise KeyframeError(f"{where}: {exc}") from None
     return keys
@@ -328,6 +345,10 @@ def write_keyframes(prim, keyframes: Keyframes, layer_dir: Path) -> None:
             ]
         ),
     )
+    if any(k.line_set for k in keyframes):
+        _set(prim, KEY_LINE_SETS_ATTR, Vt.StringArray([k.line_set for k in keyframes]))
+    else:  # optional attribute: absent when every keyframe is the default set's
+        _clear(prim, KEY_LINE_SETS_ATTR)
     _set(prim, INTERPOLATION_ATTR, "ease" if keyframes.ease else "linear")
     _set(prim, EXTRAPOLATION_ATTR, keyframes.extrapolate)
 
@@ -354,6 +375,16 @@ def read_settings(prim, source: str | None = None) -> StyleSettings:
     stroke = prim.GetAttribute(STROKE_STYLE_ATTR)
     if stroke and stroke.HasAuthoredValue():
         settings.stroke_style = str(stroke.Get()) or None
+    sets = prim.GetAttribute(LINE_SETS_ATTR)
+    if sets and sets.HasAuthoredValue() and sets.Get():
+        from ..linesets import LineSetError, LineSets
+
+        try:
+            settings.line_sets = LineSets.from_json(str(sets.Get()), LINE_SETS_ATTR).to_dict()
+        except LineSetError as exc:
+            raise KeyframeError(
+                f"{source}: {prim.GetPath()}: {exc}; fix it with `linestyle keyframes line-set`"
+            ) from None
     return settings
 
 
@@ -364,8 +395,10 @@ def write_settings(
     size: tuple[int, int] | None = None,
     stroke_style: str | None = None,
     camera: str | None = None,
+    line_sets=None,
 ) -> None:
-    """Author the given settings on ``prim``; None leaves a setting as it is, "" clears it."""
+    """Author the given settings on ``prim``; None leaves a setting as it is, "" clears it
+    (``line_sets``: a :class:`linestyle.linesets.LineSets` or ``{name: [paths]}``; empty clears)."""
     from pxr import Gf, Sdf
 
     apply_api(prim)
@@ -387,6 +420,14 @@ def write_settings(
     if camera is not None:
         rel = prim.CreateRelationship(CAMERA_REL, custom=False)
         rel.SetTargets([Sdf.Path(camera)] if camera else [])
+    if line_sets is not None:
+        from ..linesets import LineSets
+
+        sets = line_sets if isinstance(line_sets, LineSets) else LineSets(line_sets or {})
+        if sets:
+            _set(prim, LINE_SETS_ATTR, sets.to_json())
+        else:
+            _clear(prim, LINE_SETS_ATTR)
 
 
 def _clear(prim, name: str) -> None:

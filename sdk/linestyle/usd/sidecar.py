@@ -284,6 +284,7 @@ def save_keyframes(
     stroke_style: str | None = None,
     camera: str | None = None,
     z_dim: int | None = None,
+    line_sets=None,
 ) -> Path:
     """Write ``keyframes`` (all of them, replacing those stored) to the shot's sidecar layer.
 
@@ -293,6 +294,9 @@ def save_keyframes(
     keyframes : the complete keyframe set (an empty one leaves a valid sidecar without keyframes).
     sidecar : where to write (default ``<shot>.linestyle.usda`` beside the shot).
     model, size, stroke_style, camera : settings to store; None keeps what is stored, "" clears.
+    line_sets : the shot's line sets (:class:`linestyle.linesets.LineSets` or ``{name: [paths]}``)
+        to store, replacing the stored ones; None keeps them, ``{}`` removes them. Every keyframe's
+        line set must be defined (KeyframeError otherwise).
     z_dim : the model's code length, checked against the codes (KeyframeError if they differ).
 
     Returns the sidecar path. Keyframes outside the shot, codes of another length than the stored
@@ -314,7 +318,9 @@ def save_keyframes(
 
     with layer_lock(side):
         try:
-            _write_sidecar(shot, shot_path, side, keyframes, model, size, stroke_style, camera)
+            _write_sidecar(
+                shot, shot_path, side, keyframes, model, size, stroke_style, camera, line_sets
+            )
         except BaseException:
             _forget_unsaved(side)
             raise
@@ -338,7 +344,9 @@ def _forget_unsaved(side: Path) -> None:
         pass
 
 
-def _write_sidecar(shot, shot_path, side, keyframes, model, size, stroke_style, camera) -> None:
+def _write_sidecar(
+    shot, shot_path, side, keyframes, model, size, stroke_style, camera, line_sets=None
+) -> None:
     """The read-modify-write of :func:`save_keyframes`, under the sidecar's lock."""
     from pxr import Sdf, Usd
 
@@ -399,7 +407,21 @@ def _write_sidecar(shot, shot_path, side, keyframes, model, size, stroke_style, 
             raise KeyframeError(
                 f"{shot_path}: {camera} is not a camera prim; list the cameras with `linestyle info`"
             )
+    if line_sets is not None:
+        defined = set(line_sets.names if hasattr(line_sets, "names") else line_sets)
+    elif schema.has_api(prim):
+        defined = set(schema.read_settings(prim, str(side)).line_sets or {})
+    else:
+        defined = set()
+    for key in keyframes:
+        if key.line_set and key.line_set not in defined:
+            t = int(key.time) if float(key.time).is_integer() else key.time
+            raise KeyframeError(
+                f"{side}: keyframe at frame {t} belongs to line set {key.line_set!r}, which is not "
+                f"defined; define it first (`linestyle keyframes line-set {shot_path.name} "
+                f"{key.line_set} /Root/Prim`)"
+            )
     layer_dir = Path(layer.realPath).parent
     schema.write_keyframes(prim, keyframes, layer_dir)
-    schema.write_settings(prim, layer_dir, model, size, stroke_style, camera)
+    schema.write_settings(prim, layer_dir, model, size, stroke_style, camera, line_sets)
     save_layer(layer)
