@@ -127,6 +127,16 @@ def resolve_keyframes(seq, model, keyframes=None, style: str | None = None):
         from .usd import load_keyframes
 
         stored = load_keyframes(seq.path)
+        if stored is not None and any(k.line_set for k in stored):
+            # without line sets the whole frame is drawn in the default set's style
+            others = len([k for k in stored if k.line_set])
+            stored = stored.of_set("")
+            log.info(
+                "%s: %d keyframe(s) of line sets are not used without line sets "
+                "(render --line-sets draws them)",
+                seq.path,
+                others,
+            )
         if stored is not None and len(stored):
             log.info("%s: using %d keyframes from the sidecar", seq.path, len(stored))
             return stored

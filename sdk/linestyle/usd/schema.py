@@ -347,8 +347,8 @@ def write_keyframes(prim, keyframes: Keyframes, layer_dir: Path) -> None:
     )
     if any(k.line_set for k in keyframes):
         _set(prim, KEY_LINE_SETS_ATTR, Vt.StringArray([k.line_set for k in keyframes]))
-    else:  # optional attribute: absent when every keyframe is the default set's
-        _clear(prim, KEY_LINE_SETS_ATTR)
+    elif prim.GetAttribute(KEY_LINE_SETS_ATTR):  # optional: absent when all are the default set's
+        prim.RemoveProperty(KEY_LINE_SETS_ATTR)
     _set(prim, INTERPOLATION_ATTR, "ease" if keyframes.ease else "linear")
     _set(prim, EXTRAPOLATION_ATTR, keyframes.extrapolate)
 
@@ -426,8 +426,8 @@ def write_settings(
         sets = line_sets if isinstance(line_sets, LineSets) else LineSets(line_sets or {})
         if sets:
             _set(prim, LINE_SETS_ATTR, sets.to_json())
-        else:
-            _clear(prim, LINE_SETS_ATTR)
+        elif prim.GetAttribute(LINE_SETS_ATTR):
+            prim.RemoveProperty(LINE_SETS_ATTR)
 
 
 def _clear(prim, name: str) -> None:
