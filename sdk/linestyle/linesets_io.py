@@ -122,10 +122,11 @@ def write_line_set_curves(
     """Strokes per set and frame as ``/LineStyle/LineSets/<set>/Strokes`` BasisCurves (world
     space, on a plane ``distance`` in front of each frame's camera; cubic Béziers through the stroke
     points, as :func:`linestyle.usd.curves.write_curves`)."""
-    from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+    from pxr import Gf, Usd, UsdGeom, Vt
 
     from .errors import OutputError
-    from .usd.curves import _export, _frame_arrays
+    from .usd.curves import _frame_arrays
+    from .usd.layers import save_layer
 
     path = Path(path)
     if path.suffix.lower() not in (".usda", ".usdc", ".usd"):
@@ -171,7 +172,7 @@ def write_line_set_curves(
             lo = pts.min(axis=0) - w.max() / 2 if len(pts) else np.zeros(3)
             hi = pts.max(axis=0) + w.max() / 2 if len(pts) else np.zeros(3)
             ext_attr.Set(Vt.Vec3fArray([Gf.Vec3f(*lo.tolist()), Gf.Vec3f(*hi.tolist())]), t)
-    _export(stage.GetRootLayer(), path, Sdf)
+    save_layer(stage.GetRootLayer(), path)
     return path
 
 
