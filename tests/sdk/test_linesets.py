@@ -274,7 +274,7 @@ def test_render_line_sets_cli_writes_layers_svg_groups_and_usd_scopes(shot, tmp_
     # without --line-sets the set keyframes are not used and one frame per time is written
     plain = tmp_path / "plain"
     _cli("render", local, "-o", plain, "--model", TINY, "--frames", "2:2")
-    assert sorted(p.name for p in plain.iterdir()) == ["frame.0002.png"]
+    assert sorted(p.name for p in plain.glob("frame.*")) == ["frame.0002.png"]
 
 
 def test_cli_line_set_definitions_and_errors(shot, tmp_path):
