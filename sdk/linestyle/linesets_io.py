@@ -178,7 +178,11 @@ def write_line_set_curves(
 
 class LineSetStrokes:
     """Vector outputs of a line-set render: per set, each layer vectorised (and restyled with
-    ``style``), tracked with the shot's motion; grouped SVGs and the USD curve scopes."""
+    ``style``), tracked with the shot's motion; grouped SVGs and the USD curve scopes.
+
+    ``style="keyframe"`` redraws each set's strokes in the appearance learned from *that set's*
+    keyframes (``keyframes``: set name → :class:`linestyle.Keyframes`); a set whose keyframes
+    have no appearance keeps its strokes as generated."""
 
     def __init__(
         self,
@@ -191,6 +195,7 @@ class LineSetStrokes:
         boil=False,
         renderer="auto",
         holds=None,
+        keyframes=None,
     ):
         from .strokes.pipeline import Restyler, SequenceMotion
 
@@ -200,7 +205,27 @@ class LineSetStrokes:
         self.svg_dir = Path(svg_dir) if svg_dir is not None else None
         self.usd_path = Path(usd_path) if usd_path is not None else None
         self.holds = holds
-        self.restylers = {n: Restyler(style, boil=boil) for n in names}
+        self.restylers = {}
+        self.appearance = set()
+        for n in names:
+            keys = (keyframes or {}).get(n)
+            if style == "keyframe":
+                from .strokes.appearance import AppearanceStyler, appearances_of
+
+                apps = appearances_of(keys) if keys is not None else {}
+                if apps:
+                    self.restylers[n] = AppearanceStyler(
+                        apps,
+                        self.size,
+                        extrapolate=getattr(keys, "extrapolate", "hold"),
+                        ease=bool(getattr(keys, "ease", False)),
+                        boil=boil,
+                    )
+                    self.appearance.add(n)
+                else:
+                    self.restylers[n] = Restyler(None, boil=boil)
+            else:
+                self.restylers[n] = Restyler(style, boil=boil)
         self.motion = SequenceMotion(seq, self.size, renderer)
         self.strokes: dict[str, dict[float, list]] = {n: {} for n in names}
         self._previous = None
@@ -219,18 +244,25 @@ class LineSetStrokes:
         layers = dict(frame.layers)
         groups = {}
         for name, ink in frame.layers.items():
-            strokes = self.restylers[name].drawing(ink, mv)
+            if name in self.appearance:
+                strokes = self.restylers[name].drawing(ink, mv, t)
+                level = self.restylers[name].darkness
+            else:
+                strokes = self.restylers[name].drawing(ink, mv)
+                level = 1.0
             self.strokes[name][t] = strokes
             groups[name] = strokes
-            if self.style is not None:
-                layers[name] = rasterise(strokes, self.size) if strokes else np.zeros_like(ink)
+            if name in self.appearance or self.style not in (None, "keyframe"):
+                layers[name] = (
+                    rasterise(strokes, self.size, level) if strokes else np.zeros_like(ink)
+                )
         if self.svg_dir is not None:
             text = strokes_svg(groups, self.size, frame.order)
             shown = [u for u, h in (self.holds or {t: t}).items() if h == t] or [t]
             for u in shown:
                 with atomic_write(self.svg_dir / frame_filename(u, ext="svg"), "w") as f:
                     f.write(text)
-        if self.style is None:
+        if self.style is None or (self.style == "keyframe" and not self.appearance):
             return frame
         comp = composite([layers[n] for n in frame.order], frame.composite.shape)
         return LineSetFrame(t, comp, layers, frame.order, frame.masks)

@@ -481,8 +481,24 @@ def _render_line_sets(
         raise ConfigError(
             "--transparent with --line-sets: the layers OUT/<set>/ are already transparent PNGs"
         )
+    from ..keyframes import Keyframes
+    from ..linesets import display_name, set_keyframes
+    from ..render import preset_code
+
     names = sets.assign(seq).names
     stored = load_keyframes(seq.path)
+    fallback = Keyframes({float(seq.time_codes[0]): preset_code(model, style)})
+    per_set = {
+        display_name(k): v for k, v in set_keyframes(stored, sets, fallback, str(seq.path)).items()
+    }
+    if stroke_style == "keyframe":
+        from ..strokes.appearance import appearances_of
+
+        if not any(appearances_of(k) for k in per_set.values()):
+            log.info("no keyframe has a stroke appearance; strokes are drawn as generated")
+            stroke_style = None
+    if stroke_style == "as-generated":
+        stroke_style = None
     settings = {
         "model": model_fingerprint(model),
         "keyframes": keyframes_digest(stored) if stored is not None and len(stored) else None,
@@ -533,6 +549,7 @@ def _render_line_sets(
                 boil,
                 renderer,
                 holds,
+                keyframes=per_set,
             )
         frames_iter = render_line_sets(
             seq,
