@@ -2,6 +2,8 @@
 #   make demo    runtime only (no torch): renders a bundled shot into out/demo/
 #   make test    runtime + training + studio + dev extras, then the test suite (not the slow tests)
 #   make bench   the benchmarks in bench/ (tables of medians and ratios)
+#   make test-blender   the Blender extension's tests, in a Python 3.13 venv with bpy (slow)
+#   make blender-extension   the installable Blender extension zip (with wheels) in dist/
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
@@ -12,7 +14,15 @@ RPY := $(RUNTIME_VENV)/bin/python
 # torch is installed alone and pinned first: an unpinned torch would pull a multi-GB CUDA build.
 TORCH := torch==2.13.0
 
-.PHONY: demo test test-slow bench lint format clean
+.PHONY: demo test test-slow test-blender blender-extension bench bench-blender lint format clean
+
+# Blender: the `bpy` module from PyPI runs only on the Python that Blender ships (3.13 for 5.3).
+BLENDER_PYTHON ?= python3.13
+BPY := bpy==5.3.0
+BLENDER_VENV ?= .venv-blender
+BLPY := $(BLENDER_VENV)/bin/python
+# The SDK's runtime dependencies without usd-core (Blender's own pxr is used) and numpy (bpy's).
+BLENDER_REQS = $(shell $(BLENDER_PYTHON) -c "import sys; sys.path.insert(0, 'integrations/blender'); import build_extension as b; print(' '.join(repr(r) for r in b.runtime_requirements()))" 2>/dev/null)
 
 $(VENV)/.installed: pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -32,19 +42,43 @@ demo: $(RUNTIME_VENV)/.installed
 
 test: $(VENV)/.installed
 	$(PY) -m pytest -q
+	@$(BLENDER_PYTHON) -c "" 2>/dev/null \
+	  && echo "note: the Blender extension's tests are not part of this run: make test-blender" \
+	  || echo "note: the Blender extension's tests were skipped: $(BLENDER_PYTHON) not found (make test-blender needs Python 3.13; set BLENDER_PYTHON=...)"
 
 test-slow: $(VENV)/.installed
 	$(PY) -m pytest -q -m slow
+
+$(BLENDER_VENV)/.installed: pyproject.toml
+	@test -x $(BLPY) || $(BLENDER_PYTHON) -m venv $(BLENDER_VENV)
+	$(BLPY) -m pip --disable-pip-version-check -q install --upgrade pip
+	$(BLPY) -m pip --disable-pip-version-check -q install $(BPY) $(BLENDER_REQS) pytest pytest-timeout
+	@touch $@
+
+# The SDK is used from this checkout (PYTHONPATH), never pip-installed: its wheel requires usd-core.
+test-blender:
+	@if ! $(BLENDER_PYTHON) -c "import sys; assert sys.version_info[:2] == (3, 13)" 2>/dev/null; then \
+	  echo "test-blender: skipped, no Python 3.13 at '$(BLENDER_PYTHON)' (bpy 5.3 runs on Python 3.13 only; set BLENDER_PYTHON=...)"; \
+	  exit 0; fi; \
+	$(MAKE) --no-print-directory $(BLENDER_VENV)/.installed && \
+	PYTHONPATH=sdk OMP_NUM_THREADS=2 $(BLPY) -m pytest tests/blender -m slow -q -rs
+
+blender-extension:
+	$(BLENDER_PYTHON) integrations/blender/build_extension.py -o dist
+
+bench-blender:
+	@$(MAKE) --no-print-directory $(BLENDER_VENV)/.installed
+	PYTHONPATH=sdk OMP_NUM_THREADS=2 $(BLPY) bench/bench_blender.py
 
 bench: $(VENV)/.installed
 	@set -e; for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b; done
 
 lint: $(VENV)/.installed
-	$(PY) -m ruff check sdk training export tests bench examples
-	$(PY) -m ruff format --check sdk training export tests bench examples
+	$(PY) -m ruff check sdk training export tests bench examples integrations
+	$(PY) -m ruff format --check sdk training export tests bench examples integrations
 
 format: $(VENV)/.installed
-	$(PY) -m ruff format sdk training export tests bench examples
+	$(PY) -m ruff format sdk training export tests bench examples integrations
 
 clean:
 	rm -rf out build dist *.egg-info .pytest_cache .ruff_cache

@@ -18,7 +18,7 @@ def build_scene(frames: int = 48, resolution: tuple[int, int] = (320, 240)):
     A three-bone armature (root, spine, neck) deforms a subdivided capsule with a head-like bulge
     (≈ 8k vertices, automatic weights); the root walks, the spine and neck bend and twist.
     """
-    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.wm.read_homefile(use_empty=True)  # keeps the preferences (and enabled extensions)
     scene = bpy.context.scene
     scene.frame_start, scene.frame_end = 1, frames
     scene.render.fps = 24

@@ -182,7 +182,7 @@ def render_frames(
             placement="camera",
             fps=float(getattr(seq, "fps", 24.0) or 24.0),
             up_axis=str(getattr(seq, "up_axis", "Z") or "Z"),
-            shot=seq.path,
+            shot=None,  # the shot lives in a temporary folder
         )
         stats["usd_curves"] = str(path)
     stats["total_s"] = time.perf_counter() - t0

@@ -53,6 +53,7 @@ class Job:
         self._thread: threading.Thread | None = None
         self.status = ""
         self._finished = False
+        self.emit_times: list[float] = []
 
     # -- worker side ------------------------------------------------------------------------------
     @property
@@ -65,6 +66,7 @@ class Job:
             raise Cancelled
 
     def emit(self, event) -> None:
+        self.emit_times.append(time.perf_counter())
         self.emitted += 1
         if self._cancel.is_set():
             self.emitted_after_cancel += 1

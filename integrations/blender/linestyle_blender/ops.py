@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import re
 import shutil
 import time
 from pathlib import Path
@@ -368,6 +369,37 @@ class LINESTYLE_OT_render(_Base, bpy.types.Operator):
 
     bl_idname = "linestyle.render"
     bl_label = "Render Lines"
+    frames: bpy.props.StringProperty(
+        name="Frames",
+        description="Frames to render, e.g. '1,7,13' or '10-20' (empty: the preview range when it is "
+        "on, else the scene range)",
+        default="",
+    )
+
+    def _times(self, scene, seq) -> list[float]:
+        ls = sdk()
+        have = set(seq.time_codes)
+        if self.frames.strip():
+            out = []
+            for part in self.frames.replace(" ", "").split(","):
+                m = re.fullmatch(r"(-?\d+)(?:-(-?\d+))?", part)
+                if m is None:
+                    raise ls.ConfigError(
+                        f"frames {self.frames!r}: use frame numbers like '1,7,13' or '10-20'"
+                    )
+                a, b = int(m.group(1)), int(m.group(2) or m.group(1))
+                out += list(range(a, b + 1))
+        elif scene.use_preview_range:
+            out = list(range(scene.frame_preview_start, scene.frame_preview_end + 1))
+        else:
+            return list(seq.time_codes)
+        missing = [f for f in out if float(f) not in have]
+        if missing:
+            raise ls.ConfigError(
+                f"frames {missing[:5]} are outside the shot ({seq.time_codes[0]:g}-"
+                f"{seq.time_codes[-1]:g}); pick frames in the scene's frame range"
+            )
+        return sorted({float(f) for f in out})
 
     def run(self, context):
         scene = context.scene
@@ -384,6 +416,7 @@ class LINESTYLE_OT_render(_Base, bpy.types.Operator):
             if (s.write_images or s.write_svg or s.write_usd_curves)
             else None
         )
+        times = self._times(scene, seq)
         frame_size = _frame_size(scene)
         distance = _distance(scene)
         result_ob = gp.camera_child(scene, RESULT, "result") if s.write_gp else None
@@ -391,11 +424,17 @@ class LINESTYLE_OT_render(_Base, bpy.types.Operator):
             layer = result_ob.data.layers.get(RESULT_LAYER) or result_ob.data.layers.new(
                 RESULT_LAYER
             )
-            for f in list(layer.frames):
-                layer.frames.remove(f.frame_number)
+            for f in [f.frame_number for f in layer.frames if float(f.frame_number) in times]:
+                layer.frames.remove(f)
         first = float(scene.frame_current)
-        total = len(seq.time_codes)
-        opts = dict(svg=s.write_svg, vectors=s.write_gp, step=s.step, usd_curves=s.write_usd_curves)
+        total = len(times)
+        opts = dict(
+            svg=s.write_svg,
+            vectors=s.write_gp,
+            step=s.step,
+            usd_curves=s.write_usd_curves,
+            times=times,
+        )
         started = time.perf_counter()
 
         def work(job):

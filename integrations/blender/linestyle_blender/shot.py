@@ -72,6 +72,41 @@ def _hash_animation(h, id_block) -> None:
         h.update(f"{drv.data_path}{drv.driver.expression}".encode())
 
 
+def _animated_paths(id_block) -> set[str]:
+    ad = getattr(id_block, "animation_data", None)
+    if ad is None:
+        return set()
+    actions = [ad.action] if ad.action is not None else []
+    for track in ad.nla_tracks:
+        actions += [s.action for s in track.strips if s.action is not None]
+    paths = {fc.data_path for act in actions for fc in _fcurves(act)}
+    return paths | {d.data_path for d in ad.drivers}
+
+
+CAMERA_FIELDS = (
+    "type",
+    "lens",
+    "sensor_width",
+    "sensor_height",
+    "sensor_fit",
+    "shift_x",
+    "shift_y",
+    "clip_start",
+    "clip_end",
+    "ortho_scale",
+)
+_TRANSFORM = ("location", "rotation_euler", "rotation_quaternion", "rotation_axis_angle", "scale")
+
+
+def _hash_static(h, owner, prefix: str, animated: set[str]) -> None:
+    """Hash the transform channels that no F-curve drives (animated ones come from the curves: the
+    current frame's value must not change the fingerprint)."""
+    for attr in _TRANSFORM:
+        if f"{prefix}{attr}" not in animated:
+            h.update(np.asarray(tuple(getattr(owner, attr)), dtype=np.float64).tobytes())
+    h.update(getattr(owner, "rotation_mode", "").encode())
+
+
 def fingerprint(scene) -> str:
     """A hash that changes whenever the USD export of ``scene`` would change."""
     h = hashlib.sha256()
@@ -110,7 +145,8 @@ def fingerprint(scene) -> str:
                 )
             ).encode()
         )
-        h.update(np.asarray(ob.matrix_basis, dtype=np.float64).tobytes())
+        animated = _animated_paths(ob)
+        _hash_static(h, ob, "", animated)
         h.update(np.asarray(ob.matrix_parent_inverse, dtype=np.float64).tobytes())
         for mod in ob.modifiers:
             h.update(repr((mod.type, mod.name, mod.show_render)).encode())
@@ -132,8 +168,10 @@ def fingerprint(scene) -> str:
                     h.update(np.float32(g.weight).tobytes())
             keys = data.shape_keys
             if keys is not None:
+                kanim = _animated_paths(keys)
                 for kb in keys.key_blocks:
-                    h.update(repr((kb.name, kb.value, kb.mute, kb.relative_key.name)).encode())
+                    value = None if f'key_blocks["{kb.name}"].value' in kanim else kb.value
+                    h.update(repr((kb.name, value, kb.mute, kb.relative_key.name)).encode())
                     _hash_array(h, kb.data, "co", 3)
                 _hash_animation(h, keys)
         elif ob.type == "ARMATURE":
@@ -141,27 +179,13 @@ def fingerprint(scene) -> str:
             _hash_array(h, data.bones, "tail_local", 3)
             h.update(repr([b.name for b in data.bones]).encode())
             for pb in ob.pose.bones:
-                h.update(
-                    np.asarray(
-                        [*pb.location, *pb.rotation_quaternion, *pb.rotation_euler, *pb.scale],
-                        dtype=np.float64,
-                    ).tobytes()
-                )
+                h.update(pb.name.encode())
+                _hash_static(h, pb, f'pose.bones["{pb.name}"].', animated)
         elif ob.type == "CAMERA":
+            canim = _animated_paths(data)
             h.update(
                 repr(
-                    (
-                        data.type,
-                        data.lens,
-                        data.sensor_width,
-                        data.sensor_height,
-                        data.sensor_fit,
-                        data.shift_x,
-                        data.shift_y,
-                        data.clip_start,
-                        data.clip_end,
-                        data.ortho_scale,
-                    )
+                    tuple(None if name in canim else getattr(data, name) for name in CAMERA_FIELDS)
                 ).encode()
             )
             _hash_animation(h, data)
