@@ -134,8 +134,10 @@ def _load_model(model_path: Path | None):
 
 
 def _embed(seq, t: float, drawing_path: Path, model, size, line_sets=None, line_set=None):
-    """Embed a drawing at frame ``t`` with the model: (code, report as dict). With a line set, on
-    that set's maps only (ink off the set is ignored, with a one-line notice)."""
+    """Embed a drawing at frame ``t`` with the model: (code, report as dict, stroke appearance as
+    dict or None). With a line set, on that set's maps only (ink off the set is ignored, with a
+    one-line notice). The stroke appearance is learned here once, so renders and farm workers read
+    it from the sidecar (``lineStyle:keyframes:appearances``) instead of re-deriving it."""
     from ..errors import BundleError, DrawingError
     from ..imaging import read_drawing
 
@@ -158,13 +160,22 @@ def _embed(seq, t: float, drawing_path: Path, model, size, line_sets=None, line_
             z, report, _ = embed_at(seq, model, t, drawing, line_sets, line_set, size)
         except DrawingError as exc:
             raise DrawingError(f"{drawing_path}: frame {_fmt(t)}: {exc}") from None
-        return z, report.as_dict() if hasattr(report, "as_dict") else report
-    maps = geometry_maps(seq, t, size=size)
-    result = model.embed(drawing, maps)
-    code, report = result if isinstance(result, tuple) else (result, None)
-    if report is not None and hasattr(report, "as_dict"):
-        report = report.as_dict()
-    return code, report
+        code, report = z, report.as_dict() if hasattr(report, "as_dict") else report
+        maps = geometry_maps(seq, t, size=size)
+    else:
+        maps = geometry_maps(seq, t, size=size)
+        result = model.embed(drawing, maps)
+        code, report = result if isinstance(result, tuple) else (result, None)
+        if report is not None and hasattr(report, "as_dict"):
+            report = report.as_dict()
+    appearance = None
+    if hasattr(model, "generate") and hasattr(model, "encode_geometry"):
+        from ..embed import keyframe_appearance
+
+        app = keyframe_appearance(model, drawing, maps, code)
+        appearance = app.to_dict()
+        click.echo(f"{drawing_path}: stroke appearance {app.summary()}", err=True)
+    return code, report, appearance
 
 
 def _read_code(path: Path):
@@ -292,7 +303,7 @@ def add_command(
         t = seq.check_time(frame)  # embedding needs the geometry of an actual frame
         embed_size = size_wh or (style.settings.size if style and style.settings.size else None)
         embed_size = embed_size or tuple(int(v) for v in model.size)
-        code, report = _embed(seq, t, drawing, model, embed_size, line_sets, set_key)
+        code, report, appearance = _embed(seq, t, drawing, model, embed_size, line_sets, set_key)
         previous = keys.add(
             t,
             code,
@@ -300,6 +311,7 @@ def add_command(
             drawing_hash=file_sha256(drawing),
             report=report,
             line_set=set_key,
+            appearance=appearance,
         )
         size_wh = size_wh or embed_size
     else:
