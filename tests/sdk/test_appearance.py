@@ -265,3 +265,56 @@ def test_keyframes_and_sidecar_carry_the_appearance(tmp_path):
     stored = lsu.load_keyframes(shot)
     assert appearances_of(stored)[0.0].to_dict() == app.to_dict()
     assert stored[10.0].appearance is None
+
+
+@pytest.mark.parametrize("style,other", [("jaggy", "brushy"), ("brushy", "jaggy")])
+def test_wobble_of_a_restyled_keyframe_carries(style, other):
+    from linestyle.strokes.translation import translate
+
+    key = rasterise(translate(vectorise(generic(0)), target=style), SIZE)
+    app = learn_appearance(key, generic(0))
+    styler = AppearanceStyler({0.0: app}, SIZE)
+    for t in (0, 3, 6):
+        out = styler.style(float(t), vectorise(generic(t)))
+    lines = styler.last_input  # this frame's generic lines, as tracked (same order as out)
+    mine = _centred(out)
+    near_own = np.linalg.norm(mine - _centred(translate(lines, target=style)), axis=-1).mean(1)
+    near_other = np.linalg.norm(mine - _centred(translate(lines, target=other)), axis=-1).mean(1)
+    long_ = np.array([s.length for s in lines]) >= 20
+    assert np.mean((near_own < near_other)[long_]) >= 0.8
+
+
+def _rotating(t: float) -> np.ndarray:
+    c = np.array([128.0, 128.0])
+    a = np.radians(1.5 * t)
+    rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    return rasterise([Stroke((p - c) @ rot.T + c, GENERIC) for p in shapes(0)], SIZE)
+
+
+def _rotation_field(degrees: float) -> np.ndarray:
+    a = np.radians(degrees)
+    rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    ys, xs = np.mgrid[0:256, 0:256] + 0.5
+    p = np.stack([xs - 128, ys - 128], -1)
+    return (p @ rot.T - p).astype(np.float32)
+
+
+@pytest.mark.parametrize("kind", ["jaggy", "dashed"])
+def test_restyled_sequence_flickers_no_more_than_the_generic_one(kind):
+    from linestyle.metrics import flicker_sequence
+    from linestyle.strokes.translation import translate
+
+    frames = [_rotating(t) for t in range(13)]
+    back = [_rotation_field(-1.5)] * 12  # frame t+1 → t
+    if kind == "jaggy":
+        key = rasterise(translate(vectorise(frames[0]), target="jaggy"), SIZE)
+    else:
+        key = rasterise(sum((dash_stroke(Stroke(p, 2.0), 8, 5) for p in shapes(0)), []), SIZE)
+    styler = AppearanceStyler({0.0: learn_appearance(key, frames[0])}, SIZE)
+    forward = _rotation_field(1.5)
+    out = [
+        rasterise(styler.style(float(t), vectorise(f), None if t == 0 else forward), SIZE)
+        for t, f in enumerate(frames)
+    ]
+    unstyled = flicker_sequence(frames, back)
+    assert flicker_sequence(out, back) <= 1.2 * unstyled
