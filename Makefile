@@ -11,10 +11,12 @@ PY := $(VENV)/bin/python
 PIP := $(PY) -m pip --disable-pip-version-check -q
 RUNTIME_VENV := .venv-runtime
 RPY := $(RUNTIME_VENV)/bin/python
+MIN_VENV := .venv-min
+MPY := $(MIN_VENV)/bin/python
 # torch is installed alone and pinned first: an unpinned torch would pull a multi-GB CUDA build.
 TORCH := torch==2.13.0
 
-.PHONY: demo test test-slow test-blender blender-extension bench bench-blender lint format clean
+.PHONY: demo test test-min test-slow test-blender blender-extension bench bench-blender lint format docs clean
 
 # Blender: the `bpy` module from PyPI runs only on the Python that Blender ships (3.13 for 5.3).
 BLENDER_PYTHON ?= python3.13
@@ -34,7 +36,15 @@ $(VENV)/.installed: pyproject.toml
 $(RUNTIME_VENV)/.installed: pyproject.toml
 	@test -x $(RPY) || $(PYTHON) -m venv $(RUNTIME_VENV)
 	$(RPY) -m pip --disable-pip-version-check -q install --upgrade pip
-	$(RPY) -m pip --disable-pip-version-check -q install -e .
+	$(RPY) -m pip --disable-pip-version-check -q install -e '.[usd]'
+	@touch $@
+
+# The declared floors: the lowest version of every runtime dependency (.ci/constraints-min.txt,
+# equal to pyproject.toml's floors — a test holds them equal), installed from the built wheel.
+$(MIN_VENV)/.installed: pyproject.toml .ci/constraints-min.txt
+	@test -x $(MPY) || $(PYTHON) -m venv $(MIN_VENV)
+	$(MPY) -m pip --disable-pip-version-check -q install --upgrade pip
+	$(MPY) -m pip --disable-pip-version-check -q install -c .ci/constraints-min.txt '.[usd]' pytest pytest-timeout
 	@touch $@
 
 demo: $(RUNTIME_VENV)/.installed
@@ -45,6 +55,10 @@ test: $(VENV)/.installed
 	@$(BLENDER_PYTHON) -c "" 2>/dev/null \
 	  && echo "note: the Blender extension's tests are not part of this run: make test-blender" \
 	  || echo "note: the Blender extension's tests were skipped: $(BLENDER_PYTHON) not found (make test-blender needs Python 3.13; set BLENDER_PYTHON=...)"
+
+# Runs from tests/ against the installed wheel (not the checkout): renders the test shot at the floors.
+test-min: $(MIN_VENV)/.installed
+	cd tests && LINESTYLE_TEST_MIN=1 ../$(MPY) -m pytest -q -p no:cacheprovider --rootdir=. -c /dev/null farm/test_min_floors.py
 
 test-slow: $(VENV)/.installed
 	$(PY) -m pytest -q -m slow
@@ -79,6 +93,9 @@ lint: $(VENV)/.installed
 
 format: $(VENV)/.installed
 	$(PY) -m ruff format sdk training export tests bench examples integrations
+
+docs: $(VENV)/.installed
+	$(PY) docs/api/build.py docs/api
 
 clean:
 	rm -rf out build dist *.egg-info .pytest_cache .ruff_cache

@@ -9,8 +9,11 @@ from pathlib import Path
 import click
 from linestyle.errors import LineStyleError
 
+EXPORT_MODULES = ("torch", "onnx", "onnxscript")
+
 
 @click.command("linestyle-export", context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="linestyle", prog_name="linestyle-export")
 @click.argument("checkpoint", type=click.Path(path_type=Path))
 @click.option(
     "-o",
@@ -80,6 +83,18 @@ def main(
     )
     for noisy in ("onnx_ir", "onnxscript", "torch.onnx", "torch._dynamo", "torch.export"):
         logging.getLogger(noisy).setLevel(logging.ERROR)
+    import importlib.util
+
+    from linestyle.errors import INSTALL_TRAIN
+
+    missing = [m for m in EXPORT_MODULES if importlib.util.find_spec(m) is None]
+    if missing:
+        click.echo(
+            f"error: linestyle-export needs the training toolkit ({', '.join(missing)} not "
+            f"installed); install it with {INSTALL_TRAIN}",
+            err=True,
+        )
+        sys.exit(2)
     try:
         import numpy as np
 

@@ -13,6 +13,7 @@ Public names are imported lazily so that ``import linestyle`` stays fast and lig
 from __future__ import annotations
 
 import importlib
+import importlib.util
 
 __version__ = "0.1.0"
 
@@ -31,9 +32,12 @@ from .errors import (  # noqa: E402
     StrokeError,
 )
 
-# The schema plugin must be registered before the first stage is opened (DESIGN §6).
-_usd.ensure_plugins()
-
+# The schema plugin must be registered before pxr builds its schema registry (DESIGN §6), so it is
+# registered now when a pxr is importable (the host's own, or usd-core); without one, import still
+# works and commands that need USD say how to install it (_usd.require_usd, which also checks the
+# version at first use).
+if importlib.util.find_spec("pxr") is not None:
+    _usd.ensure_plugins()
 # ``linestyle.render`` is both a module and the function integrators call: bind the function now,
 # after the submodule import, so a later ``import linestyle.render`` cannot shadow it.
 from .render import render  # noqa: E402

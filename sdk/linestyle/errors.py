@@ -49,6 +49,15 @@ class OutputError(LineStyleError):
     """An output path cannot be written."""
 
 
+class MissingDependencyError(LineStyleError):
+    """An optional part of linestyle is not installed (USD's ``pxr``, the training toolkit); the
+    message is the install line."""
+
+
+INSTALL_USD = "pip install 'linestyle[usd]'"
+INSTALL_TRAIN = "pip install 'linestyle[train]'"
+
+
 _USD_ERROR = re.compile(r"Error in '[^']*' at line \d+ in file [^:]+ : '(.*?)'\s*$", re.S)
 _GENERIC_REASONS = ("Failed to open layer", "Cannot open layer", "Could not open")
 

@@ -1086,9 +1086,9 @@ def open_stage(
     subdivide : Loop-subdivision steps applied after triangulation (for Catmull-Clark cages, which
         are flagged with a warning when this is 0).
     """
+    _usd.require_usd("reading a USD shot")
     from pxr import Usd, UsdGeom, UsdSkel
 
-    _usd.ensure_plugins()
     path = Path(path)
     stage = _open_usd(path)
     predicate = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)

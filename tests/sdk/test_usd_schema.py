@@ -156,6 +156,7 @@ _UNREGISTERED_HOST = """
     stub = types.ModuleType("linestyle._usd")
     stub.PLUGIN_DIR = Path("/nonexistent/usd_plugin")
     stub.ensure_plugins = lambda: False
+    stub.require_usd = lambda what="": __import__("pxr")
     sys.modules["linestyle._usd"] = stub
     import linestyle
     from linestyle.keyframes import Keyframes

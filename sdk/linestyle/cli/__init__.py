@@ -8,7 +8,9 @@ is printed as one line and exits with status 2 — never a traceback.
 
 from __future__ import annotations
 
+import functools
 import importlib
+import importlib.util
 import logging
 import pkgutil
 import sys
@@ -19,8 +21,42 @@ import click
 from ..errors import LineStyleError
 
 
+def require_modules(cmd: click.Command, modules: tuple[str, ...], install: str, prog: str) -> None:
+    """Make ``cmd`` (every leaf of a group) refuse to run — one line with ``install``, exit 2, before
+    it does anything — when one of ``modules`` is not installed. ``--help`` still works: click
+    answers it before the callback runs."""
+    if isinstance(cmd, click.Group):
+        for sub in cmd.commands.values():
+            require_modules(sub, modules, install, prog)
+        return
+    original = cmd.callback
+    if original is None or getattr(original, "_requires", None) == modules:
+        return
+
+    @functools.wraps(original)
+    def checked(*args, **kwargs):
+        missing = [m for m in modules if importlib.util.find_spec(m) is None]
+        if missing:
+            from ..errors import MissingDependencyError
+
+            raise MissingDependencyError(
+                f"{prog} {cmd.name} needs the training toolkit ({', '.join(missing)} not "
+                f"installed); install it with {install}"
+            )
+        return original(*args, **kwargs)
+
+    checked._requires = modules  # type: ignore[attr-defined]
+    cmd.callback = checked
+
+
 class _Group(click.Group):
-    """Discovers sub-commands and turns user errors into one line and exit status 2."""
+    """Discovers sub-commands and turns user errors into one line and exit status 2.
+
+    ``requires`` (modules) and ``install`` (the install line): every sub-command refuses to run
+    without those modules (``linestyle-train`` without ``linestyle[train]``)."""
+
+    requires: tuple[str, ...] = ()
+    install: str = ""
 
     def _discover(self) -> None:
         if getattr(self, "_discovered", False):
@@ -34,6 +70,8 @@ class _Group(click.Group):
             module = importlib.import_module(f"{package.__name__}.{info.name}")
             cmd = getattr(module, "command", None)
             if isinstance(cmd, click.Command):
+                if self.requires:
+                    require_modules(cmd, self.requires, self.install, self.name or "")
                 self.add_command(cmd)
 
     def list_commands(self, ctx):

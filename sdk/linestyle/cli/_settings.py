@@ -23,6 +23,8 @@ class ShotSettings:
     size: tuple[int, int] | None = None  # None: the model's resolution
     stroke_style: str | None = None
     sidecar: Path | None = None  # the layer the sidecar settings were read from
+    extrapolate: str | None = None  # the sidecar's lineStyle:extrapolation (None: none stored)
+    ease: bool | None = None  # the sidecar's lineStyle:interpolation == "ease"
     source: dict = field(default_factory=dict)
 
     def load_model(self, threads: int | None = None):
@@ -65,6 +67,8 @@ def shot_settings(
             sidecar = style.sidecar or style.shot
     source: dict = {}
     out = ShotSettings(sidecar=sidecar, source=source)
+    if stored is not None:
+        out.extrapolate, out.ease = style.keyframes.extrapolate, bool(style.keyframes.ease)
     out.model = _pick("model", model, stored.model if stored else None, source)
     out.camera = _pick("camera", camera, stored.camera if stored else None, source)
     out.size = _pick("size", size, stored.size if stored else None, source)
@@ -79,3 +83,15 @@ def shot_settings(
                 "bundle there, or pass --model to use another (its codes may not match)"
             )
     return out
+
+    # (keyframes given on the command line take the sidecar's interpolation and extrapolation:
+    # see apply_interpolation)
+
+
+def apply_interpolation(keys, chosen: ShotSettings):
+    """Give command-line keyframes the sidecar's interpolation/extrapolation (flag keyframes have
+    no such setting of their own); returns ``keys``."""
+    if keys is not None and chosen.extrapolate is not None:
+        keys.extrapolate = chosen.extrapolate
+        keys.ease = bool(chosen.ease)
+    return keys

@@ -52,12 +52,13 @@ def embed_command(
 
     from ..imaging import atomic_write, read_drawing, write_drawing
     from ..maps import geometry_maps
-    from ..model import load_model
     from ..stage import open_stage
+    from ._settings import shot_settings
 
     seq = open_stage(stage, camera=camera)
     t = seq.check_time(t)
-    model = load_model(model_path, threads=threads or None)
+    # flag > sidecar (lineStyle:model) > the bundled default; a missing sidecar model exits 2
+    model = shot_settings(stage, model=model_path).load_model(threads=threads or None)
     target = read_drawing(drawing, size=model.size)
     maps = geometry_maps(seq, t, size=model.size, renderer=renderer)
     z, report = model.embed(target, maps, method=method, steps=steps, time_budget=time_budget)

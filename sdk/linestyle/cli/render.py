@@ -236,7 +236,7 @@ def render_command(
         resolve_keyframes,
     )
     from ..stage import open_stage
-    from ._settings import shot_settings
+    from ._settings import apply_interpolation, shot_settings
 
     # Precedence flag > sidecar > stage/bundle default (cli/_settings.py).
     chosen = shot_settings(
@@ -319,6 +319,7 @@ def render_command(
         keys = embed_keyframe_drawings(
             seq, model, pairs, size, backend, out / ".linestyle-cache", report
         )
+        apply_interpolation(keys, chosen)
     if seq.camera_path is None:
         log.info("%s: no camera in the stage; using an automatic camera", stage)
     resolved_keys = resolve_keyframes(seq, model, keys, style)

@@ -73,13 +73,14 @@ def studio_command(
         raise ConfigError(
             "the studio needs the [studio] extra: pip install 'linestyle[studio]'"
         ) from None
-    from ..model import load_model
     from ..stage import open_stage
     from ..studio.app import create_app
     from ..studio.security import LOOPBACK_HOSTS
+    from ._settings import shot_settings
 
     seq = open_stage(stage, camera=camera)
-    model = load_model(model_path, threads=threads or None)
+    # flag > sidecar (lineStyle:model) > the bundled default; a missing sidecar model exits 2
+    model = shot_settings(stage, model=model_path).load_model(threads=threads or None)
     out = output or Path.cwd() / f"{Path(stage).name.split('.')[0]}-studio"
     # Bind and listen now, on the socket the server will serve: the URL is printed only once a
     # client can connect, and port 0 resolves to the port actually held (Host / Origin checks use it).

@@ -130,6 +130,9 @@ def write_curves(
 
     Returns the written path. Raises OutputError on a bad option or an unwritable path.
     """
+    from .._usd import require_usd
+
+    require_usd("writing USD curves")
     from pxr import Gf, Usd, UsdGeom, Vt
 
     if placement not in PLACEMENTS:

@@ -124,6 +124,9 @@ def shot_of(sidecar: str | os.PathLike) -> Path | None:
 
 def _open_layer(path: Path, quiet: bool = False):
     """Open a layer fresh from disk (reloading a clean cached copy that may be stale)."""
+    from .._usd import require_usd
+
+    require_usd("reading or writing a sidecar layer")
     from pxr import Sdf, Tf
 
     try:
@@ -204,6 +207,9 @@ def load_style(shot_or_seq, sidecar: str | os.PathLike | None = None) -> LineSty
     Looks in ``sidecar`` if given, else in the shot's sidecar (``<shot>.linestyle.usda``), else in
     the shot's own layers (a pipeline may have merged the keyframes into the shot).
     """
+    from .._usd import require_usd
+
+    require_usd("reading or writing a sidecar layer")
     from pxr import Usd
 
     path = _path_of(shot_or_seq)
@@ -330,6 +336,9 @@ def save_keyframes(
 
 def _forget_unsaved(side: Path) -> None:
     """After a failed save, bring the cached sidecar layer back to what is on disk (or empty it)."""
+    from .._usd import require_usd
+
+    require_usd("reading or writing a sidecar layer")
     from pxr import Sdf, Tf
 
     layer = Sdf.Layer.Find(os.path.abspath(side))
@@ -348,6 +357,9 @@ def _write_sidecar(
     shot, shot_path, side, keyframes, model, size, stroke_style, camera, line_sets=None
 ) -> None:
     """The read-modify-write of :func:`save_keyframes`, under the sidecar's lock."""
+    from .._usd import require_usd
+
+    require_usd("reading or writing a sidecar layer")
     from pxr import Sdf, Usd
 
     shot_layer = _open_layer(shot_path)

@@ -8,9 +8,22 @@ from __future__ import annotations
 
 import click
 from linestyle.cli import _Group, setup_logging
+from linestyle.errors import INSTALL_TRAIN
+
+# What every sub-command needs beyond the runtime (the [train] extra): checked before it runs, so a
+# runtime-only install prints the install line and exits 2 without writing anything.
+TRAIN_MODULES = ("torch", "onnx", "onnxscript", "skimage", "pxr")
 
 
-@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+class _TrainGroup(_Group):
+    requires = TRAIN_MODULES
+    install = INSTALL_TRAIN
+
+
+@click.group(
+    "linestyle-train", cls=_TrainGroup, context_settings={"help_option_names": ["-h", "--help"]}
+)
+@click.version_option(package_name="linestyle", prog_name="linestyle-train")
 @click.option("-q", "--quiet", is_flag=True, help="Silence messages and progress bars.")
 @click.option("-v", "--verbose", is_flag=True, help="Debug messages.")
 @click.pass_context
