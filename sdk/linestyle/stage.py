@@ -234,7 +234,9 @@ class _MeshSource:
     topology_animated: bool
     left_handed: bool
     catmull_clark: bool
-    topology: tuple | None = None  # cached (tri_faces, n_points, key) when topology is static
+    scheme: str = "catmullClark"
+    topology: tuple | None = None  # cached (tris, n_points, key, split, refine) when static
+    levels: int = 0  # refinement levels applied (subdivision)
 
 
 class _BlendShapes:
@@ -285,6 +287,9 @@ class _BlendShapes:
             )
 
 
+AUTO_TOLERANCE = 0.005  # "auto" subdivision: refined mesh within 0.5 % of the radius of the limit
+AUTO_MAX_LEVELS = 3
+AUTO_MAX_TRIANGLES = 400_000  # per mesh
 HARD_EDGE_DEGREES = 1.0  # corner normals of one vertex further apart than this: a hard edge
 
 
@@ -417,20 +422,6 @@ class _NormalSplit:
             (np.ones(n_corners), (rows, corner_source)), shape=(n_split, expected)
         )
         return cls(point, corner_vertex, expected, gather, bool(splits))
-
-
-def _weld_by_position(vertices: np.ndarray, ranges) -> np.ndarray:
-    """Vertices at the same position within one mesh share a welded id (after subdivision)."""
-    weld = np.arange(len(vertices))
-    for r in ranges:
-        v = vertices[r.vertex_start : r.vertex_stop]
-        if not len(v):
-            continue
-        scale = max(float(np.abs(v).max()), 1e-300)
-        keys = np.round(v / scale, 9)
-        _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
-        weld[r.vertex_start : r.vertex_stop] = first[inverse.ravel()] + r.vertex_start
-    return weld
 
 
 def _rigid_inverse(matrix: np.ndarray) -> np.ndarray:
@@ -573,7 +564,6 @@ class Sequence:
         self.cache: dict = {}
         self._frames: OrderedDict[float, Frame] = OrderedDict()
         self._frame_cache_size = frame_cache_size
-        self._subdivision: dict = {}
         self._auto_camera: Camera | None = None
         self._rest: dict | None = None
 
@@ -666,12 +656,16 @@ class Sequence:
                     f"{self.path}: {bad} NaN/inf points in {src.path} at frame {_fmt_time(t)}; "
                     "fix the mesh or exclude the frame with --frames"
                 )
-            tris, n_points, topo_key, flip, split = self._topology(src, t, xform_cache, matrix)
+            tris, n_points, topo_key, flip, split, refine = self._topology(
+                src, t, xform_cache, matrix
+            )
             if n_points != len(points):
                 raise StageError(
                     f"{self.path}: {src.path} has {len(points)} points but its faces index "
                     f"{n_points} at frame {_fmt_time(t)}; the mesh is inconsistent"
                 )
+            if refine is not None:
+                points = refine @ points
             if flip:
                 tris = tris[:, [0, 2, 1]]
             if split is not None:
@@ -711,13 +705,6 @@ class Sequence:
                     for n, v in zip(normals_list, verts_list, strict=True)
                 ]
             )
-        for _ in range(self.subdivide):
-            vertices, faces, topology_key, ranges = self._subdivide(
-                vertices, faces, topology_key, ranges
-            )
-            normals = None  # authored normals belong to the cage
-            if weld is not None:
-                weld = _weld_by_position(vertices, ranges)
         rigid = self._rigid_motion(t, xform_cache, vertices, topology_key)
         return Frame(
             time=t,
@@ -811,16 +798,33 @@ class Sequence:
                     f"{self.path}: {src.path} has face indices outside its {n_points} points at "
                     f"frame {_fmt_time(t)}; the mesh is corrupt"
                 )
-            split = _NormalSplit.of(src.prim, t, counts, indices, n_points)
-            if split is not None and split.splits:
-                tris = _triangulate(counts, split.corner_vertex)
-            key = (len(tris), n_points, hash(tris.tobytes()))
-            topo = (tris, n_points, key, split)
+            levels = self._levels(src, counts, indices, t)
+            refine = split = None
+            if levels and src.scheme == "catmullClark":
+                from .subdiv import catmull_clark, tags_of
+
+                # a subdivision surface ignores authored normals (USD): no split
+                sub = catmull_clark(counts, indices, n_points, levels, tags_of(mesh, t))
+                tris, refine = sub.triangles, sub.matrix
+            elif levels:  # loop scheme: Loop steps on the triangles
+                import scipy.sparse as sp
+
+                refine = sp.identity(n_points, format="csr")
+                for _ in range(levels):
+                    step, tris = loop_subdivision_matrix(tris, refine.shape[0])
+                    refine = (step @ refine).tocsr()
+            else:
+                split = _NormalSplit.of(src.prim, t, counts, indices, n_points)
+                if split is not None and split.splits:
+                    tris = _triangulate(counts, split.corner_vertex)
+            key = (len(tris), n_points, hash(tris.tobytes()), levels)
+            topo = (tris, n_points, key, split, refine)
+            src.levels = levels
             if not src.topology_animated:
                 src.topology = topo
         else:
             topo = src.topology
-        tris, n_points, key, split = topo
+        tris, n_points, key, split, refine = topo
         # Winding: leftHanded meshes list their vertices clockwise; a mirroring transform flips again.
         if matrix is not None:
             mat = np.asarray(matrix).T
@@ -830,34 +834,35 @@ class Sequence:
             mat = _gf_to_numpy(xform_cache.GetLocalToWorldTransform(src.prim))
         mirrored = np.linalg.det(mat[:3, :3]) < 0
         flip = bool(src.left_handed) != bool(mirrored)
-        return tris, n_points, key, flip, split
+        return tris, n_points, key, flip, split, refine
 
-    def _subdivide(self, vertices, faces, topology_key, ranges):
-        key = (topology_key, "loop")
-        cached = self._subdivision.get(key)
-        if cached is None:
-            S, new_faces = loop_subdivision_matrix(faces, len(vertices))
-            new_ranges = []
-            # Loop subdivision numbers new faces as 4 blocks of the old faces: map ranges per block.
-            m = len(faces)
-            order = np.concatenate([np.arange(m) + k * m for k in range(4)])
-            per_face = np.empty(4 * m, np.int64)
-            per_face[order] = np.tile(np.arange(m), 4)
-            sorter = np.argsort(per_face, kind="stable")
-            new_faces = new_faces[sorter]
-            old_to_mesh = np.zeros(m, np.int64)
-            for i, r in enumerate(ranges):
-                old_to_mesh[r.face_start : r.face_stop] = i
-            for r in ranges:
-                new_ranges.append(
-                    MeshRange(
-                        r.path, 4 * r.face_start, 4 * r.face_stop, r.vertex_start, r.vertex_stop
-                    )
-                )
-            cached = (S, new_faces, tuple(new_ranges))
-            self._subdivision[key] = cached
-        S, new_faces, new_ranges = cached
-        return S @ vertices, new_faces, key, new_ranges
+    def _levels(self, src: _MeshSource, counts, indices, t: float) -> int:
+        """Refinement levels of one mesh: ``subdivide`` for catmullClark and loop meshes, none for
+        bilinear/none ones; "auto" refines catmullClark cages until the refined mesh lies within
+        :data:`AUTO_TOLERANCE` of the limit surface (at most :data:`AUTO_MAX_LEVELS`, and within
+        :data:`AUTO_MAX_TRIANGLES` per mesh)."""
+        if src.scheme not in ("catmullClark", "loop"):
+            return 0
+        if self.subdivide != "auto":
+            return int(self.subdivide)
+        if src.scheme != "catmullClark" or not len(counts):
+            return 0
+        from pxr import UsdGeom
+
+        from .subdiv import limit_error, tags_of
+
+        raw = UsdGeom.Mesh(src.prim).GetPointsAttr().Get(t)
+        if raw is None or not len(raw):
+            return 0
+        points = np.asarray(raw, np.float64).reshape(-1, 3)
+        tags = tags_of(UsdGeom.Mesh(src.prim), t)
+        quads = int(np.sum(counts))  # faces after one level
+        for level in range(AUTO_MAX_LEVELS + 1):
+            if level and 2 * quads * 4 ** (level - 1) > AUTO_MAX_TRIANGLES:
+                return level - 1
+            if limit_error(counts, indices, points, level, tags) <= AUTO_TOLERANCE:
+                return level
+        return AUTO_MAX_LEVELS
 
     def _rest_info(self):
         """Which meshes can move only rigidly (no skinning, no animated points or topology)."""
@@ -1071,7 +1076,7 @@ def open_stage(
     path: str | os.PathLike,
     camera: str | None = None,
     prim: str | None = None,
-    subdivide: int = 0,
+    subdivide: int | str | None = "auto",
 ) -> Sequence:
     """Open a USD shot as a :class:`Sequence`.
 
@@ -1083,13 +1088,18 @@ def open_stage(
         camera that frames the bounding box of every frame; several cameras and none chosen is a
         :class:`StageError` listing them. ``seq.camera_path`` / ``seq.camera_source`` say which and why.
     prim : read only meshes under this prim path (default: the whole stage).
-    subdivide : Loop-subdivision steps applied after triangulation (for Catmull-Clark cages, which
-        are flagged with a warning when this is 0).
+    subdivide : refinement of subdivision surfaces, as a USD renderer draws them: ``N`` levels of
+        Catmull–Clark on the polygon cage of every ``catmullClark`` mesh (USD's default scheme;
+        boundary rule, creases and corners honoured; the last level projected onto the limit
+        surface) and of Loop on ``loop`` meshes; ``bilinear``/``none`` meshes are drawn as they
+        are. ``"auto"`` (default, also ``None``) refines each catmullClark cage until it lies within
+        0.5 % of its radius of the limit (≤ 3 levels); ``0`` draws the coarse cage (with a warning).
     """
     _usd.require_usd("reading a USD shot")
     from pxr import Usd, UsdGeom, UsdSkel
 
     path = Path(path)
+    subdivide = _check_subdivide(subdivide, path)
     stage = _open_usd(path)
     predicate = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
     if prim is not None:
@@ -1128,8 +1138,9 @@ def open_stage(
     if cage_paths and subdivide == 0:
         names = ", ".join(cage_paths[:3]) + (" …" if len(cage_paths) > 3 else "")
         msg = (
-            f"{len(cage_paths)} mesh(es) use subdivisionScheme catmullClark ({names}): curvature is "
-            "computed on the coarse cage; pass subdivide=1 (CLI --subdivide 1) to refine it"
+            f"{len(cage_paths)} mesh(es) use subdivisionScheme catmullClark ({names}): drawn as "
+            "the coarse cage (subdivide=0); leave --subdivide at auto or pass --subdivide 2 to draw "
+            "the smooth surface a renderer shows"
         )
         warnings.append(msg)
         log.warning("%s: %s", path, msg)
@@ -1240,6 +1251,7 @@ def _mesh_source(p, skinning, cage_paths: list[str]) -> _MeshSource:
         ),
         left_handed=mesh.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded,
         catmull_clark=catmull,
+        scheme=str(scheme or "catmullClark"),
     )
 
 
@@ -1344,6 +1356,20 @@ class _Instancer:
             for inner in nested:
                 rel, _ = xform_cache.ComputeRelativeTransform(inner.prim, proto)
                 yield from inner.entries(t, xform_cache, np.array(rel, np.float64) @ instance, tag)
+
+
+def _check_subdivide(value, path) -> int | str:
+    if value is None or (isinstance(value, str) and value.strip().lower() == "auto"):
+        return "auto"
+    try:
+        levels = int(value)
+    except (TypeError, ValueError):
+        raise StageError(f"{path}: subdivide {value!r} is not auto or a level 0..4") from None
+    if not 0 <= levels <= 4:
+        raise StageError(
+            f"{path}: subdivide {levels} is outside 0..4 (each level has 4x the faces)"
+        )
+    return levels
 
 
 def _resolve_camera(stage, path: Path, camera: str | None) -> tuple[str | None, str]:

@@ -93,7 +93,8 @@ def test_z_up_stage(tmp_path):
 
 def test_instances_guides_invisible_and_animated_camera(tmp_path, caplog):
     with caplog.at_level("WARNING"):
-        seq = ls.open_stage(stages.write_scene_features(tmp_path / "features.usda"))
+        # subdivide=0: the catmullClark cage is drawn coarse, and a warning says so
+        seq = ls.open_stage(stages.write_scene_features(tmp_path / "features.usda"), subdivide=0)
     paths = seq.mesh_paths
     assert "/Root/Inst0/Mesh" in paths and "/Root/Inst1/Mesh" in paths  # instance proxies
     assert "/Root/Guide" not in paths
@@ -110,13 +111,15 @@ def test_instances_guides_invisible_and_animated_camera(tmp_path, caplog):
 
 
 def test_subdivision_option(tmp_path):
+    """subdivide=N refines the catmullClark cage (N Catmull-Clark levels) and leaves
+    subdivisionScheme "none" meshes as they are, as a renderer draws them."""
     path = stages.write_scene_features(tmp_path / "features.usda")
-    base = ls.open_stage(path).frame(0)
+    base = ls.open_stage(path, subdivide=0).frame(0)
     sub = ls.open_stage(path, subdivide=1).frame(0)
-    assert sub.face_count == 4 * base.face_count
     assert len(sub.meshes) == len(base.meshes)
-    for m in sub.meshes:
-        assert sub.faces[m.face_start : m.face_stop].size > 0
+    for b, m in zip(base.meshes, sub.meshes, strict=True):
+        factor = 4 if m.path == "/Root/Cage" else 1
+        assert m.face_stop - m.face_start == factor * (b.face_stop - b.face_start)
 
 
 def test_loop_subdivision_shrinks_cube_towards_sphere():
