@@ -108,10 +108,11 @@ class _Cage:
         self.next = starts[poly] + (local + 1) % counts[poly]
         self.prev = starts[poly] + (local - 1) % counts[poly]
         a, b = indices, indices[self.next]
-        key = np.stack([np.minimum(a, b), np.maximum(a, b)], 1)
-        self.edges, self.he_edge, edge_faces = np.unique(
-            key, axis=0, return_inverse=True, return_counts=True
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        codes, self.he_edge, edge_faces = np.unique(
+            lo * np.int64(max(n_vertices, 1)) + hi, return_inverse=True, return_counts=True
         )
+        self.edges = np.stack(np.divmod(codes, np.int64(max(n_vertices, 1))), 1)
         self.he_edge = self.he_edge.ravel()
         self.E = len(self.edges)
         sharp = np.asarray(edge_sharp_of(self.edges), np.float64)

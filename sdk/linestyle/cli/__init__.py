@@ -191,6 +191,14 @@ camera_option = click.option(
     metavar="PRIM",
     help="Camera prim path (default: the stage's camera, else automatic).",
 )
+subdivide_option = click.option(
+    "--subdivide",
+    default="auto",
+    show_default=True,
+    metavar="auto|0..4",
+    help="Subdivision-surface levels for catmullClark (and loop) meshes: auto refines each cage "
+    "to within 0.5% of the smooth surface a renderer shows; 0 draws the coarse cage.",
+)
 frames_option = click.option(
     "--frames",
     default=None,

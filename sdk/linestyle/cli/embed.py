@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from . import camera_option, model_option, output_option, quiet, renderer_option
+from . import camera_option, model_option, output_option, quiet, renderer_option, subdivide_option
 
 
 @click.command("embed")
@@ -21,6 +21,7 @@ from . import camera_option, model_option, output_option, quiet, renderer_option
 @output_option("Where to write the code (.npy); the reconstruction PNG goes beside it.")
 @model_option
 @camera_option
+@subdivide_option
 @renderer_option
 @click.option(
     "--method",
@@ -35,7 +36,18 @@ from . import camera_option, model_option, output_option, quiet, renderer_option
 @click.option("--time-budget", default=None, type=float, help="Seconds; keep the best code so far.")
 @click.option("--threads", default=0, type=int, help="ONNX Runtime threads (0: all cores).")
 def embed_command(
-    stage, t, drawing, output, model_path, camera, renderer, method, steps, time_budget, threads
+    stage,
+    t,
+    drawing,
+    output,
+    model_path,
+    camera,
+    renderer,
+    method,
+    steps,
+    time_budget,
+    threads,
+    subdivide="auto",
 ):
     """Embed DRAWING, drawn over frame T of STAGE, into the model's style space.
 
@@ -55,7 +67,7 @@ def embed_command(
     from ..stage import open_stage
     from ._settings import shot_settings
 
-    seq = open_stage(stage, camera=camera)
+    seq = open_stage(stage, camera=camera, subdivide=subdivide)
     t = seq.check_time(t)
     # flag > sidecar (lineStyle:model) > the bundled default; a missing sidecar model exits 2
     model = shot_settings(stage, model=model_path).load_model(threads=threads or None)

@@ -7,15 +7,18 @@ from pathlib import Path
 
 import click
 
-from . import camera_option
+from . import camera_option, subdivide_option
 
 
 @click.command("info")
 @click.argument("path", type=click.Path(path_type=Path))
 @camera_option
+@subdivide_option
 @click.option("--prim", default=None, metavar="PRIM", help="Only meshes under this prim.")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of text.")
-def info(path: Path, camera: str | None, prim: str | None, as_json: bool) -> None:
+def info(
+    path: Path, camera: str | None, prim: str | None, as_json: bool, subdivide: str = "auto"
+) -> None:
     """Describe a USD shot (meshes, counts, frames, fps, cameras, warnings) or a model bundle.
 
     \b
@@ -32,7 +35,7 @@ def info(path: Path, camera: str | None, prim: str | None, as_json: bool) -> Non
         return
     from ..stage import open_stage
 
-    seq = open_stage(path, camera=camera, prim=prim)
+    seq = open_stage(path, camera=camera, prim=prim, subdivide=subdivide)
     summary = seq.summary()
     if as_json:
         click.echo(json.dumps(summary, indent=2))

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from . import camera_option
+from . import camera_option, subdivide_option
 
 _sidecar_option = click.option(
     "--sidecar",
@@ -226,6 +226,7 @@ def _read_code(path: Path):
     help="Model bundle (default: the sidecar's, else the bundled one); stored in the sidecar.",
 )
 @camera_option
+@subdivide_option
 @click.option(
     "--size",
     default=None,
@@ -255,6 +256,7 @@ def add_command(
     extrapolate,
     line_set,
     sidecar,
+    subdivide="auto",
 ) -> None:
     """Add (or replace) the keyframe at --frame, from a drawing or a stored code.
 
@@ -298,7 +300,11 @@ def add_command(
     if drawing is not None:
         from ..stage import open_stage
 
-        seq = open_stage(stage, camera=camera or (style.settings.camera if style else None))
+        seq = open_stage(
+            stage,
+            camera=camera or (style.settings.camera if style else None),
+            subdivide=subdivide,
+        )
         check_time_in_range(frame, seq.time_codes[0], seq.time_codes[-1], str(stage))
         t = seq.check_time(frame)  # embedding needs the geometry of an actual frame
         embed_size = size_wh or (style.settings.size if style and style.settings.size else None)

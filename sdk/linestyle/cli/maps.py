@@ -18,6 +18,7 @@ from . import (
     progress,
     quiet,
     renderer_option,
+    subdivide_option,
 )
 
 log = logging.getLogger(__name__)
@@ -47,6 +48,7 @@ def frame_stem(t: float) -> str:
     "--size", default="256", show_default=True, metavar="N|WxH", help="Map size in pixels."
 )
 @camera_option
+@subdivide_option
 @click.option("--prim", default=None, metavar="PRIM", help="Only meshes under this prim.")
 @renderer_option
 @click.option(
@@ -74,6 +76,7 @@ def maps_command(
     norm_path: Path | None,
     visibility: bool,
     no_preview: bool,
+    subdivide: str = "auto",
 ) -> None:
     """Write the geometry maps (N·V, depth, DwKr, κ1⁺, κ1⁻, q1) of a shot.
 
@@ -105,7 +108,7 @@ def maps_command(
         except (OSError, ValueError) as exc:
             raise MapsError(f"{norm_path}: not a normalisation JSON ({exc})") from None
 
-    seq = open_stage(stage, camera=camera, prim=prim)
+    seq = open_stage(stage, camera=camera, prim=prim, subdivide=subdivide)
     times = seq.select(frames, step)
     # Read every frame before writing anything: a broken frame (NaN points, bad topology) refuses
     # the whole run instead of leaving half a shot behind.

@@ -15,6 +15,7 @@ from . import (
     parse_size_option,
     progress,
     renderer_option,
+    subdivide_option,
 )
 
 log = logging.getLogger(__name__)
@@ -70,6 +71,7 @@ def parse_levels(values: tuple[str, ...]) -> dict[str, int]:
 @frames_option
 @click.option("--size", default="512", show_default=True, metavar="N|WxH", help="Image size.")
 @camera_option
+@subdivide_option
 @click.option("--prim", default=None, metavar="PRIM", help="Only meshes under this prim.")
 @click.option(
     "--line-set",
@@ -94,6 +96,7 @@ def npr_command(
     prim: str | None,
     renderer: str,
     line_set_items: tuple[str, ...] = (),
+    subdivide: str = "auto",
 ) -> None:
     """Draw contours, suggestive contours, ridges, valleys, apparent ridges and creases of a shot.
 
@@ -120,7 +123,7 @@ def npr_command(
             raise ConfigError(f"--level {name}=… given but {name} is not in --lines ({lines})")
     if out.exists() and not out.is_dir():
         raise OutputError(f"{out}: exists and is not a folder; give an output folder")
-    seq = open_stage(stage, camera=camera, prim=prim)
+    seq = open_stage(stage, camera=camera, prim=prim, subdivide=subdivide)
     times = seq.select(frames)
     selection = {f: levels.get(f, 0) for f in families}
     if "contours" in families:

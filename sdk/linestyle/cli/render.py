@@ -20,6 +20,7 @@ from . import (
     progress,
     quiet,
     renderer_option,
+    subdivide_option,
 )
 
 log = logging.getLogger(__name__)
@@ -111,6 +112,7 @@ def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path |
 @output_option("Output folder for the frames.", "out")
 @model_option
 @camera_option
+@subdivide_option
 @click.option("--size", default=None, metavar="N|WxH", help="Output size (default: the model's).")
 @frames_option
 @click.option(
@@ -208,6 +210,7 @@ def render_command(
     stroke_reset=48,
     as_json=False,
     line_sets=False,
+    subdivide="auto",
 ):
     """Render every frame of STAGE in the style of its keyframes.
 
@@ -248,7 +251,7 @@ def render_command(
     )
     stroke_style = chosen.stroke_style or "keyframe"
     # The camera order (--camera > sidecar > render settings > only camera) is the stage's own.
-    seq = open_stage(stage, camera=camera)
+    seq = open_stage(stage, camera=camera, subdivide=subdivide)
     model = chosen.load_model(threads=threads or None)
     size = tuple(chosen.size) if chosen.size else tuple(model.size)
     times = seq.select(frames)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from . import output_option
+from . import output_option, subdivide_option
 
 
 @click.command("restyle")
@@ -63,6 +63,7 @@ from . import output_option
     "motion vectors carry stroke identity from frame to frame.",
 )
 @click.option("--camera", default=None, metavar="PRIM", help="With --stage: the camera prim.")
+@subdivide_option
 def command(
     source_path: Path,
     target: str,
@@ -78,6 +79,7 @@ def command(
     fps: float,
     stage_path: Path | None,
     camera: str | None,
+    subdivide: str = "auto",
 ) -> None:
     """Vectorise IN (a PNG, an SVG, or a folder of frame PNGs) and redraw its strokes in STYLE.
 
@@ -142,7 +144,7 @@ def command(
     if stage_path is not None:
         from ..stage import open_stage
 
-        seq = open_stage(stage_path, camera=camera)
+        seq = open_stage(stage_path, camera=camera, subdivide=subdivide)
     previous = None
     for f in files:
         ink = read_drawing(f)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from . import camera_option, model_option, quiet, renderer_option
+from . import camera_option, model_option, quiet, renderer_option, subdivide_option
 
 log = logging.getLogger(__name__)
 
@@ -16,6 +16,7 @@ log = logging.getLogger(__name__)
 @click.argument("stage", type=click.Path(path_type=Path))
 @model_option
 @camera_option
+@subdivide_option
 @click.option("--port", default=8765, show_default=True, type=click.IntRange(0, 65535),
               help="Port to listen on (0: any free port).")  # fmt: skip
 @click.option(
@@ -52,7 +53,7 @@ log = logging.getLogger(__name__)
 @click.option("--threads", default=0, type=int, help="ONNX Runtime threads (0: all cores).")
 def studio_command(
     stage, model_path, camera, port, host, allow_hosts, output, no_browser, budget, style,
-    renderer, threads,
+    renderer, threads, subdivide="auto",
 ):  # fmt: skip
     """Open STAGE in the studio: draw keyframes over a shading reference and watch the shot update.
 
@@ -78,7 +79,7 @@ def studio_command(
     from ..studio.security import LOOPBACK_HOSTS
     from ._settings import shot_settings
 
-    seq = open_stage(stage, camera=camera)
+    seq = open_stage(stage, camera=camera, subdivide=subdivide)
     # flag > sidecar (lineStyle:model) > the bundled default; a missing sidecar model exits 2
     model = shot_settings(stage, model=model_path).load_model(threads=threads or None)
     out = output or Path.cwd() / f"{Path(stage).name.split('.')[0]}-studio"

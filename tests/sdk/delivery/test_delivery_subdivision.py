@@ -280,7 +280,7 @@ def test_corner_tag_pins_a_peak(tmp_path):
     assert smooth[:, 2].max() < 0.6
 
 
-COMMANDS = ["maps", "npr", "render", "embed", "studio", "info", "keyframes list", "restyle"]
+COMMANDS = ["maps", "npr", "render", "embed", "studio", "info", "keyframes add", "restyle"]
 
 
 @pytest.mark.parametrize("command", COMMANDS)

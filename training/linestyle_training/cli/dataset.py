@@ -104,7 +104,11 @@ class _Bar:
 @click.option("--prim", default=None, metavar="PATH", help="Only meshes under this prim.")
 @renderer_option
 @click.option(
-    "--subdivide", default=0, show_default=True, type=click.IntRange(0, 3), help="Loop steps."
+    "--subdivide",
+    default=0,
+    show_default=True,
+    type=click.IntRange(0, 3),
+    help="Subdivision levels of catmullClark (Catmull-Clark) and loop (Loop) meshes.",
 )
 @click.option(
     "--keep-layers", is_flag=True, help="Also store the 13 NPR layers each drawing is made of."
