@@ -396,6 +396,48 @@ class _SetGeometry:
         return geo
 
 
+class SetGeometryCache:
+    """A :class:`linestyle.render.GeometryCache` seen through one line set: ``maps(t)`` are the
+    scene's maps on the set's pixels (background elsewhere), ``geometry`` is GeoNet of those, and
+    ``labels(t)`` the pixel labels of the frame (the studio draws one set at a time with it)."""
+
+    def __init__(self, base, assignment: SetAssignment, index: int):
+        self.base = base
+        self.seq = base.seq
+        self.model = base.model
+        self.size = base.size
+        self.assignment = assignment
+        self.index = int(index)
+        self._labels: dict[float, np.ndarray] = {}
+        self._g: dict[float, np.ndarray] = {}
+
+    def labels(self, t: float) -> np.ndarray:
+        hit = self._labels.get(t)
+        if hit is None:
+            frame = self.seq.frame(t)
+            ids = self.base.maker.rasterizer.render(frame).face_id  # as the maps see it
+            hit = self._labels[t] = self.assignment.pixel_labels(frame, ids, self.seq.cache)
+        return hit
+
+    def maps(self, t: float) -> np.ndarray:
+        return set_maps(self.base.maps(t), self.labels(t), self.index)
+
+    def maps_batch(self, times) -> np.ndarray:
+        return np.stack([self.maps(t) for t in times])
+
+    def geometry(self, times, stats=None) -> np.ndarray | None:
+        missing = [t for t in times if t not in self._g]
+        if missing:
+            if getattr(self.model, "uses_geometry", True):
+                g = self.model.encode_geometry(self.maps_batch(missing))
+            else:
+                g = [None] * len(missing)
+            for t, gi in zip(missing, g, strict=True):
+                self._g[t] = gi
+        gs = [self._g[t] for t in times]
+        return None if gs[0] is None else np.stack(gs)
+
+
 def set_keyframes(keyframes, sets: LineSets, fallback, where: str = "") -> dict:
     """``{set key: Keyframes}`` for every set: its own keyframes, else the default set's, else
     ``fallback`` (a Keyframes, e.g. a bundle preset held over the shot)."""

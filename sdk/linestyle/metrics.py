@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["fill_motion", "flicker", "flicker_sequence", "warp"]
+__all__ = ["chamfer", "fill_motion", "flicker", "flicker_sequence", "warp"]
 
 
 def fill_motion(motion: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
@@ -71,3 +71,20 @@ def flicker_sequence(drawings, motions) -> float:
     ]
     values = [v for v in values if np.isfinite(v)]
     return float(np.mean(values)) if values else float("nan")
+
+
+def chamfer(a: np.ndarray, b: np.ndarray, threshold: float = 0.5) -> float:
+    """Symmetric chamfer distance in pixels between the ink (``>= threshold``) of two drawings:
+    the mean over the ink pixels of each of the distance to the nearest ink pixel of the other,
+    averaged both ways. 0 for two blank drawings, ``inf`` when only one is blank."""
+    from scipy import ndimage
+
+    ia = np.asarray(a) >= threshold
+    ib = np.asarray(b) >= threshold
+    if not ia.any() and not ib.any():
+        return 0.0
+    if not ia.any() or not ib.any():
+        return float("inf")
+    da = ndimage.distance_transform_edt(~ia)
+    db = ndimage.distance_transform_edt(~ib)
+    return float(0.5 * (db[ia].mean() + da[ib].mean()))

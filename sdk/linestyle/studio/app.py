@@ -184,6 +184,8 @@ def create_app(
                 "resolution": list(session.size),
                 "camera": getattr(stage, "camera_path", None),
                 "keyframes": session.keyframe_list(),
+                "line_sets": session.line_set_names,
+                "line_set": session.active_set_name,
                 "presets": sorted(model.presets),
                 "default_preset": session.style_name,
                 "stroke_styles": list(styles),
@@ -405,6 +407,21 @@ def create_app(
         job = await run_in_threadpool(session.export, kind, stroke_style)
         return _json({"job": job.to_dict()}, status=202)
 
+    async def select_line_set(request: Request):
+        body = await _json_body(request)
+        name = body.get("name")
+        if not isinstance(name, str) or not name:
+            raise StudioHTTPError(400, 'give the line set: {"name": "hero"} ("default": the rest)')
+        job = await run_in_threadpool(session.select_line_set, name)
+        return _json(
+            {
+                "line_set": session.active_set_name,
+                "keyframes": session.keyframe_list(),
+                "job": job.to_dict(),
+            },
+            status=202,
+        )
+
     async def save(request: Request):
         result = await run_in_threadpool(session.save)
         return _json(result)
@@ -450,6 +467,7 @@ def create_app(
         Route("/api/jobs/{job}/files/{n}", job_file, methods=["GET"]),
         Route("/api/export", export, methods=["POST"]),
         Route("/api/save", save, methods=["POST"]),
+        Route("/api/line-set", select_line_set, methods=["POST"]),
     ]
 
     async def http_error(request, exc: StudioHTTPError):

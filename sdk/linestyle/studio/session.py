@@ -51,6 +51,7 @@ BATCHES = (1, 3, 8)
 FRAME_STAGES = ("pending", "z0", "refined")
 KEY_STAGES = ("queued", "z0", "refined")
 NPR_CACHE_FRAMES = 8
+FADED_INK = 0.12  # how dark the other line sets' objects show while drawing for one set
 DEFAULT_LABEL = "sc1-rv1-ar0"
 EXPORT_KINDS = ("png", "gif", "svg")
 
@@ -174,6 +175,14 @@ class StudioSession:
         self.times: list[float] = [float(t) for t in seq.time_codes]
         self._index = {t: i for i, t in enumerate(self.times)}
         self.cache = GeometryCache.of(seq, model, self.size, renderer)
+        # Line sets: the artist draws for one set at a time (its maps only); the other sets'
+        # keyframes wait in _set_records and their objects are shown faded.
+        from ..linesets import LineSets
+
+        self._base_cache = self.cache
+        self.line_sets = LineSets.of_shot(seq)
+        self.active_set = ""
+        self._set_records: dict[str, dict] = {}
         self.style_name = style or model.default_preset
         self.default_code = preset_code(model, style) if model.presets else None
         self.lock = threading.RLock()  # session state: frames, records, version
@@ -216,7 +225,7 @@ class StudioSession:
         )
 
     def keyframes(self):
-        """The keyframes that have a code, as :class:`linestyle.Keyframes`."""
+        """The keyframes of the active line set that have a code, as :class:`linestyle.Keyframes`."""
         from ..keyframes import Keyframes
 
         with self.lock:
@@ -225,6 +234,89 @@ class StudioSession:
                 if rec.code is not None:
                     keys.add(rec.time, rec.code, rec.drawing_path, rec.drawing_hash, rec.report)
             return keys
+
+    # ------------------------------------------------------------------------------------------
+    # line sets
+    # ------------------------------------------------------------------------------------------
+    @property
+    def line_set_names(self) -> list[str]:
+        """``["default", *sets]`` when the shot has line sets, else ``[]``."""
+        from ..linesets import display_name
+
+        return [display_name(k) for k in self.line_sets.keys] if self.line_sets else []
+
+    @property
+    def active_set_name(self) -> str | None:
+        from ..linesets import display_name
+
+        return display_name(self.active_set) if self.line_sets else None
+
+    def select_line_set(self, name: str):
+        """Draw for line set ``name`` from now on: its keyframes, its own maps (the rest of the
+        scene as background) and the other sets faded; returns the job redrawing the shot."""
+        from ..linesets import LineSetError, SetGeometryCache
+
+        if not self.line_sets:
+            raise StudioHTTPError(404, "the shot has no line sets (linestyle keyframes line-set)")
+        try:
+            key = self.line_sets.check(str(name))
+        except LineSetError as exc:
+            raise StudioHTTPError(404, str(exc)) from None
+        with self.lock:
+            if key != self.active_set:
+                self._set_records[self.active_set] = self.records
+                self.records = self._set_records.pop(key, {})
+                self.active_set = key
+                assignment = self.line_sets.assign(self.seq)
+                with self.geometry_lock:
+                    self.cache = SetGeometryCache(
+                        self._base_cache, assignment, assignment.index(key)
+                    )
+                for fs in self.frames.values():  # every frame is redrawn for this set
+                    fs.code = None
+            focus = self.times[0]
+            return self.jobs.submit(
+                "line-set", lambda ctx: {"frames": self.regenerate(ctx, focus)}, frame=focus,
+                supersede=True,
+            )  # fmt: skip
+
+    def _set_labels(self, t: float):
+        """(pixel labels, active set index) of frame ``t``, or None without line sets."""
+        if not hasattr(self.cache, "labels"):
+            return None
+        with self.geometry_lock:
+            return self.cache.labels(t), self.cache.index
+
+    def _faded(self, t: float, drawing: np.ndarray) -> np.ndarray:
+        """The active set's drawing (clipped to zero on the other sets' pixels) over the other
+        sets' objects faded to a light tone."""
+        from ..linesets import clip_layer
+
+        got = self._set_labels(t)
+        if got is None:
+            return drawing
+        labels, index = got
+        others = (labels >= 0) & (labels != index)
+        return np.maximum(clip_layer(drawing, labels, index), np.float32(FADED_INK) * others)
+
+    def _set_target(self, t: float, drawing: np.ndarray) -> np.ndarray:
+        """A keyframe drawing for the active set: ink off the set ignored (one-line notice)."""
+        from ..embed import training_stroke_width
+        from ..linesets import display_name, set_drawing
+
+        got = self._set_labels(t)
+        if got is None:
+            return drawing
+        labels, index = got
+        kept, ignored = set_drawing(
+            drawing, labels, index, 2.0 * training_stroke_width(self.size) + 1
+        )
+        if ignored > 0.005:
+            log.warning(
+                "line set %r, frame %s: %.1f%% of the drawing's ink lies outside the set and was "
+                "ignored", display_name(self.active_set), _fmt(t), 100.0 * ignored,
+            )  # fmt: skip
+        return kept
 
     def _targets(self) -> tuple[np.ndarray, list[str]]:
         """The code every frame should be drawn with, and the stage that code is at."""
@@ -334,9 +426,13 @@ class StudioSession:
     def shading(self, t: float) -> np.ndarray:
         """The shading reference of the paper's UI (supp. Fig. 3): a grey headlight shading from
         N·V, white background — (H, W) uint8."""
-        m = self.maps(t)
+        m = self._base_cache.maps(t) if hasattr(self.cache, "labels") else self.maps(t)
         covered = m[1] > 0  # depth is 0 on the background only (DESIGN §4)
         grey = 0.30 + 0.65 * np.clip(m[0], 0.0, 1.0)
+        got = self._set_labels(t)
+        if got is not None:  # the other line sets faded towards white
+            labels, index = got
+            grey = np.where((labels >= 0) & (labels != index), 1.0 - 0.25 * (1.0 - grey), grey)
         return np.where(covered, np.rint(grey * 255), 255).astype(np.uint8)
 
     def map_preview(self, t: float, channel: str) -> np.ndarray:
@@ -414,7 +510,7 @@ class StudioSession:
         if cached is None:
             if stroke_style is not None:
                 drawing = self.restyle(drawing, stroke_style)
-            cached = encode_drawing(drawing, transparent)
+            cached = encode_drawing(self._faded(t, drawing), transparent)
             with self.lock:
                 if fs.version == version:
                     fs.png[key] = cached
@@ -587,7 +683,9 @@ class StudioSession:
         from ..embed import prepare_drawing, training_stroke_width
 
         maps = self.maps(rec.time)
-        target = prepare_drawing(rec.drawing, training_stroke_width(self.size))
+        target = prepare_drawing(
+            self._set_target(rec.time, rec.drawing), training_stroke_width(self.size)
+        )
         return np.asarray(self.model.encode_style(target, maps), np.float32).reshape(-1)
 
     def _refine(self, ctx: JobContext, rec: KeyRecord, span) -> tuple[np.ndarray, dict]:
@@ -604,8 +702,9 @@ class StudioSession:
 
         ctx.progress(lo, "refine", f"L-BFGS on frame {_fmt(rec.time)}")
         proxy = _CancellableModel(self.model, ctx, on_eval)
+        target = self._set_target(rec.time, rec.drawing)
         z, report = embed(
-            proxy, rec.drawing, maps, method="gradient", steps=self.embed_steps, time_budget=budget
+            proxy, target, maps, method="gradient", steps=self.embed_steps, time_budget=budget
         )
         return np.asarray(z, np.float32).reshape(-1), report.as_dict()
 
@@ -663,7 +762,10 @@ class StudioSession:
                     drawing = read_drawing(key.drawing, size=self.size)
                 except LineStyleError as exc:
                     log.warning("keyframe drawing %s: %s", key.drawing, exc)
-            self.records[t] = KeyRecord(
+            records = (
+                self.records if not key.line_set else self._set_records.setdefault(key.line_set, {})
+            )
+            records[t] = KeyRecord(
                 t,
                 drawing,
                 stage="refined",
@@ -692,9 +794,10 @@ class StudioSession:
         with sidecar_lock(self.seq.path):
             keys = Keyframes(z_dim=self.model.z_dim)
             skipped, unrefined = [], []
-            with self.lock:
-                records = [self.records[t] for t in sorted(self.records)]
-            for rec in records:
+            with self.lock:  # every line set's keyframes (the active set's are in self.records)
+                by_set = {**self._set_records, self.active_set: self.records}
+                records = [(k, r[t]) for k, r in by_set.items() for t in sorted(r)]
+            for line_set, rec in records:
                 if rec.code is None:
                     skipped.append(rec.time)
                     continue
@@ -702,10 +805,11 @@ class StudioSession:
                     unrefined.append(rec.time)
                 path, digest = rec.drawing_path, rec.drawing_hash
                 if rec.source == "upload" and rec.drawing is not None:
-                    out = self.output_dir / "keyframes" / frame_filename(rec.time, prefix="key")
+                    prefix = f"key-{line_set}" if line_set else "key"
+                    out = self.output_dir / "keyframes" / frame_filename(rec.time, prefix=prefix)
                     write_drawing(out, rec.drawing)
                     path, digest = str(out.resolve()), file_sha256(out)
-                keys.add(rec.time, rec.code, path, digest, rec.report)
+                keys.add(rec.time, rec.code, path, digest, rec.report, line_set=line_set)
             sidecar = save_keyframes(
                 self.seq.path,
                 keys,

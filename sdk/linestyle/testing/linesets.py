@@ -1,6 +1,6 @@
 """A generated shot for line sets: a character-like shape walking in front of a detailed background.
 
-``/Root/Character`` (an Xform with a ``translate`` animation) holds ``Body`` (a squashed icosphere)
+``/Root/Character`` (an Xform with a ``translate`` animation) holds ``Body`` (a rounded box, a superellipsoid with ridges along its edges)
 and ``Head`` (a smaller icosphere); ``/Root/Set/Wall`` is a torus facing the camera whose tube is
 rippled along both directions, so it has contours, suggestive contours, ridges and valleys all over.
 The character crosses in front of the wall from left to right, so what it hides changes every
@@ -42,7 +42,7 @@ def write_character_and_set(path: str | Path, frames: int = 24) -> Path:
     """Write the shot (time codes 0 .. frames − 1, 24 fps, a camera at z = 7) and return its path."""
     from pxr import Gf, Usd, UsdGeom
 
-    from .shapes import icosphere
+    from .shapes import icosphere, superellipsoid
 
     path = Path(path)
     stage = Usd.Stage.CreateNew(str(path))
@@ -68,8 +68,9 @@ def write_character_and_set(path: str | Path, frames: int = 24) -> Path:
     spin = char.AddRotateYOp()
     for t in range(frames):
         spin.Set(-25.0 + 50.0 * t / max(frames - 1, 1), t)
-    body = icosphere(1.0, 3)
-    _mesh(stage, "/Root/Character/Body", body.vertices * [0.55, 0.8, 0.5], body.faces)
+    body = superellipsoid((0.55, 0.5, 0.8), e1=0.45, e2=0.55, n_lat=40, n_lon=80)
+    # poles on ±z → on ±y (upright), counter-clockwise winding kept (a rotation)
+    _mesh(stage, "/Root/Character/Body", body.vertices[:, [0, 2, 1]] * [1, 1, -1], body.faces)
     head = icosphere(1.0, 3)
     _mesh(stage, "/Root/Character/Head", head.vertices * 0.33 + [0.0, 1.05, 0.05], head.faces)
 

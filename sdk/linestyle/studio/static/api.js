@@ -84,7 +84,11 @@ export const api = {
   frameStatus: (since, wait = 0, signal) =>
     getJSON(`api/frames/status?since=${since | 0}&wait=${wait}`, { signal }),
 
-  shading: (t) => getImage(`api/frame/${frameText(t)}/shading.png`),
+  shading: (t, lineSet) =>
+    getImage(
+      `api/frame/${frameText(t)}/shading.png` +
+        (lineSet ? `?line_set=${encodeURIComponent(lineSet)}` : ""),
+    ),
   map: (t, channel) =>
     getImage(`api/frame/${frameText(t)}/maps/${encodeURIComponent(channel)}.png`),
   npr: (t, label) =>
@@ -119,4 +123,5 @@ export const api = {
   exportShot: (kind, strokeStyle) =>
     sendJSON("POST", "api/export", { kind, stroke_style: strokeStyle || null }),
   save: () => sendJSON("POST", "api/save", {}),
+  selectLineSet: (name) => sendJSON("POST", "api/line-set", { name }),
 };

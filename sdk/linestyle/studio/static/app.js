@@ -28,6 +28,7 @@ const state = {
   jobs: [],
   busyKeys: new Set(),
   keyJobs: new Map(), // keyframe time -> its running embedding job (progress in the panel)
+  lineSet: null, // the line set drawn for (shots with line sets only)
 };
 
 let timeline;
@@ -128,10 +129,10 @@ function referenceKind() {
 }
 
 function fetchReference(kind, t) {
-  const key = `${kind}:${t}`;
+  const key = `${kind}:${t}:${state.lineSet || ""}`;
   if (state.references.has(key)) return Promise.resolve(state.references.get(key));
   if (state.refInflight.has(key)) return state.refInflight.get(key);
-  const p = (kind === "shading" ? api.shading(t) : api.map(t, kind))
+  const p = (kind === "shading" ? api.shading(t, state.lineSet) : api.map(t, kind))
     .then(({ bitmap }) => {
       state.references.set(key, bitmap);
       return bitmap;
@@ -143,7 +144,7 @@ function fetchReference(kind, t) {
 
 async function refreshReference(t) {
   const kind = referenceKind();
-  const key = `${kind}:${t}`;
+  const key = `${kind}:${t}:${state.lineSet || ""}`;
   if (reference.key === key) return;
   try {
     const bitmap = await fetchReference(kind, t);
@@ -749,6 +750,26 @@ async function main() {
   if (styles.length) {
     for (const s of styles) $("stroke-style").append(new Option(s, s));
     $("stroke-style-box").hidden = false;
+  }
+  // Line sets: pick the set you draw for; the server draws the others faded.
+  state.lineSet = shot.line_set || null;
+  if ((shot.line_sets || []).length > 1) {
+    for (const name of shot.line_sets) $("line-set").append(new Option(name, name));
+    $("line-set").value = shot.line_set;
+    $("line-set-box").hidden = false;
+    $("line-set").addEventListener("change", async (ev) => {
+      try {
+        const res = await api.selectLineSet(ev.target.value);
+        state.lineSet = res.line_set;
+        state.keyframes = res.keyframes || [];
+        reference.key = null;
+        renderKeyframes();
+        refreshReference(currentTime());
+        status(`drawing for line set ${res.line_set}`);
+      } catch (err) {
+        failed(err, "line set");
+      }
+    });
   }
   const channels = new Set(shot.channels || []);
   for (const opt of $("reference").options) {
