@@ -103,3 +103,11 @@ def test_bezier_path_data_round_trips_through_the_svg_reader(tmp_path):
     curve = evaluate_bspline(control[0], 4000)[:, :2]
     dist = np.linalg.norm(back.points[:, None] - curve[None], axis=-1).min(axis=1)
     assert dist.max() < 0.05
+
+
+def test_raster_ink_level():
+    from linestyle.strokes.render import grey, rasterise
+
+    s = Stroke([[10.0, 20.0], [90.0, 20.0]], 3.0)
+    assert rasterise([s], (100, 40), ink=0.5).max() == pytest.approx(0.5)
+    assert grey(1.0) == "#000000" and grey(0.0) == "#ffffff"

@@ -137,7 +137,10 @@ def _segments(strokes: Sequence[Stroke]) -> tuple[np.ndarray, np.ndarray, np.nda
         rb_list.append(r[1:])
     a, b = np.concatenate(a_list), np.concatenate(b_list)
     ra, rb = np.concatenate(ra_list), np.concatenate(rb_list)
-    pieces = np.maximum(np.ceil(np.linalg.norm(b - a, axis=1) / _MAX_SEGMENT), 1).astype(np.int64)
+    # A piece of length L and radius r is evaluated over a (L + 2r + 3)² window: cutting at about
+    # the stroke width (not at 2 px) keeps windows mostly ink on wide strokes (large frames).
+    cut = np.maximum(_MAX_SEGMENT, np.maximum(ra, rb) * 2.0 + 1.0)
+    pieces = np.maximum(np.ceil(np.linalg.norm(b - a, axis=1) / cut), 1).astype(np.int64)
     owner = np.repeat(np.arange(len(a)), pieces)
     first = np.concatenate([[0], np.cumsum(pieces)[:-1]])
     k = np.arange(owner.size) - first[owner]
@@ -155,6 +158,8 @@ def rasterise(strokes: Sequence[Stroke], size: tuple[int, int], ink: float = 1.0
     """Anti-aliased raster of the strokes: (H, W) float32, ink = ``ink`` (1.0: black), paper = 0.0.
 
     ``size`` = (width, height). Pixel (i, j) has its centre at (x, y) = (j + 0.5, i + 0.5).
+    Any size: strokes are drawn from their vectors (delivery frames at 1920×1080 and up), with
+    segments cut to about the stroke width so the evaluated windows stay mostly ink.
     """
     width, height = int(size[0]), int(size[1])
     image = np.zeros(height * width, np.float32)
@@ -187,22 +192,34 @@ def rasterise(strokes: Sequence[Stroke], size: tuple[int, int], ink: float = 1.0
         off = np.arange(-int(h), int(h) + 1)
         oy, ox = np.meshgrid(off, off, indexing="ij")
         ox, oy = ox.reshape(-1), oy.reshape(-1)
+        oxf, oyf = ox.astype(np.float32), oy.astype(np.float32)
         for start in range(0, sel.size, chunk):
             idx = sel[start : start + chunk]
             cx = np.floor(mid[idx, 0]).astype(np.int64)
             cy = np.floor(mid[idx, 1]).astype(np.int64)
+            # Window geometry in float32 relative to the window centre (half the memory traffic).
+            ax = (a[idx, 0] - cx - 0.5).astype(np.float32)[:, None]
+            ay = (a[idx, 1] - cy - 0.5).astype(np.float32)[:, None]
+            dx = (b[idx, 0] - a[idx, 0]).astype(np.float32)[:, None]
+            dy = (b[idx, 1] - a[idx, 1]).astype(np.float32)[:, None]
+            qx = oxf[None, :] - ax
+            qy = oyf[None, :] - ay
+            den = np.maximum(dx * dx + dy * dy, np.float32(1e-12))
+            u = qx * dx
+            u += qy * dy
+            u /= den
+            np.clip(u, 0.0, 1.0, out=u)
+            qx -= u * dx
+            qy -= u * dy
+            dist = np.hypot(qx, qy)
+            r0 = ra[idx].astype(np.float32)[:, None]
+            r = r0 + u * (rb[idx].astype(np.float32)[:, None] - r0)
+            cover = r + np.float32(0.5) - dist
+            np.minimum(cover, np.minimum(2.0 * r, np.float32(1.0)), out=cover)
             px = cx[:, None] + ox[None, :]
             py = cy[:, None] + oy[None, :]
-            ax, ay = a[idx, 0:1], a[idx, 1:2]
-            dx, dy = b[idx, 0:1] - ax, b[idx, 1:2] - ay
-            qx, qy = px + 0.5 - ax, py + 0.5 - ay
-            den = np.maximum(dx * dx + dy * dy, 1e-12)
-            u = np.clip((qx * dx + qy * dy) / den, 0.0, 1.0)
-            dist = np.hypot(qx - u * dx, qy - u * dy)
-            r = ra[idx, None] + u * (rb[idx, None] - ra[idx, None])
-            cover = np.clip(r + 0.5 - dist, 0.0, np.minimum(2.0 * r, 1.0))
-            inside = (px >= 0) & (px < width) & (py >= 0) & (py < height) & (cover > 0)
-            np.maximum.at(image, (py * width + px)[inside], cover[inside].astype(np.float32))
+            inside = (cover > 0) & (px >= 0) & (px < width) & (py >= 0) & (py < height)
+            np.maximum.at(image, (py * width + px)[inside], cover[inside])
     image = image.reshape(height, width)
     if ink != 1.0:
         image *= np.float32(np.clip(ink, 0.0, 1.0))
