@@ -70,6 +70,56 @@ class FitResult:
     last: dict = field(default_factory=dict)
     checkpoint: Path | None = None
     best: Path | None = None
+    stopped_by: str | None = None  # "SIGTERM"/"SIGUSR1" when a signal ended the run early
+
+
+class _StopSignals:
+    """SIGTERM and SIGUSR1 (SLURM's ``--signal=USR1@300``, a scheduler's pre-emption) ask the loop to
+    stop after the current step; the loop then writes a last checkpoint and returns normally, so the
+    job exits 0 and ``--resume`` continues exactly. Installed only in the main thread (signals cannot
+    be caught elsewhere); the previous handlers are restored on exit."""
+
+    NAMES = ("SIGTERM", "SIGUSR1")
+
+    def __init__(self):
+        self.received: str | None = None
+        self._previous: dict = {}
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        if threading.current_thread() is not threading.main_thread():
+            return self
+        for name in self.NAMES:
+            sig = getattr(signal, name, None)
+            if sig is None:  # Windows has no SIGUSR1
+                continue
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        import signal
+
+        self.received = signal.Signals(signum).name
+
+    def __exit__(self, *exc) -> None:
+        import signal
+
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous.clear()
+
+
+def _any_rank(flag: bool, world: int, device) -> bool:
+    """Whether ``flag`` is set on any rank (every rank must stop at the same step)."""
+    if world <= 1:
+        return flag
+    import torch.distributed as dist
+
+    t = torch.tensor([1.0 if flag else 0.0], device=device)
+    dist.all_reduce(t, op=dist.ReduceOp.MAX)
+    return bool(t.item() > 0)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -303,7 +353,10 @@ def fit(
             unit="step",
             dynamic_ncols=True,
         )
+    stop = _StopSignals()
+    stopped_by = None
     try:
+        stop.__enter__()
         for step in range(start_step, options.steps):
             seed = _step_seed(options.seed, step, rank)
             torch.manual_seed(seed)
@@ -370,6 +423,10 @@ def fit(
                 options.time_budget is not None
                 and time.perf_counter() - started > options.time_budget
             )
+            signalled = _any_rank(stop.received is not None, world, device)
+            if signalled:
+                stopped_by = stop.received or "signal"
+                budget_hit = True  # checkpoint now and leave the loop
             if done % options.checkpoint_every == 0 or done == options.steps or budget_hit:
                 val = _validation_loss(nets, val_batch, config) if val_batch else math.nan
                 if is_main:
@@ -394,13 +451,21 @@ def fit(
                         )
                     _prune(run, options.keep)
             if budget_hit:
-                if is_main:
+                if is_main and stopped_by:
+                    log.warning(
+                        "%s at step %d: wrote %s; continue with --resume",
+                        stopped_by,
+                        done,
+                        checkpoint_path,
+                    )
+                elif is_main:
                     log.info("time budget of %.0f s reached at step %d", options.time_budget, done)
                 step = done
                 break
         else:
             step = options.steps
     finally:
+        stop.__exit__()
         if bar is not None:
             bar.close()
         if log_file is not None:
@@ -417,6 +482,7 @@ def fit(
         last=last,
         checkpoint=checkpoint_path,
         best=best_path if best_path.exists() else None,
+        stopped_by=stopped_by,
     )
 
 

@@ -169,6 +169,7 @@ def _report(result, run: Path) -> None:
                 "steps_per_hour": result.steps_per_hour,
                 "last": result.last,
                 "checkpoint": str(result.checkpoint),
+                "stopped_by": result.stopped_by,
             },
             indent=2,
         )
