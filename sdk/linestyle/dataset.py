@@ -32,7 +32,6 @@ This module never imports torch; the training side wraps it in a ``torch.utils.d
 
 from __future__ import annotations
 
-import builtins
 import json
 import os
 import re
@@ -295,11 +294,9 @@ def read_manifest(folder: str | os.PathLike) -> dict:
         raise DatasetError(
             f"{folder}: not a dataset (no manifest.json); make one with `linestyle-train dataset`"
         )
-    try:
-        with builtins.open(path, encoding="utf-8") as handle:
-            manifest = json.load(handle)
-    except (OSError, ValueError) as exc:
-        raise DatasetError(f"{path}: unreadable manifest ({exc})") from None
+    from .jsonio import read_json
+
+    manifest = read_json(path, DatasetError, advice="remake the dataset")
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
         raise DatasetError(f"{path}: not a linestyle dataset manifest")
     version = manifest.get("format_version")

@@ -287,39 +287,102 @@ def conform(ink: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return np.clip(out, 0.0, 1.0)
 
 
+#: the most pixels a drawing file may have (16k x 16k would be 1 GB of float32); checked from the
+#: header before decoding
+MAX_DRAWING_PIXELS = 64 * 1024 * 1024
+
+
+def _gray_by_value(img) -> np.ndarray:
+    """(H,W) float32 in [0, 1] from any opaque mode, by value: 16- and 32-bit grey are scaled by
+    their range (``convert("L")`` would clip them), palettes are looked up, colour is averaged."""
+    mode = img.mode
+    if mode.startswith("I;16"):
+        return np.asarray(img, dtype=np.float32) / 65535.0
+    if mode == "I":  # 32-bit container; 16-bit PNGs load as this
+        values = np.asarray(img, dtype=np.float64)
+        top = 65535.0 if values.max(initial=0) > 255 else 255.0
+        return np.clip(values / top, 0.0, 1.0).astype(np.float32)
+    if mode == "F":
+        values = np.asarray(img, dtype=np.float32)
+        top = 1.0 if values.max(initial=0) <= 1.0 else 255.0
+        return np.clip(values / top, 0.0, 1.0)
+    if mode in ("1", "L"):
+        return np.asarray(img.convert("L"), dtype=np.float32) / 255.0
+    rgb = np.asarray(img.convert("RGB"), dtype=np.float32) / 255.0  # P, CMYK, YCbCr, LAB, HSV
+    return rgb.mean(axis=-1)
+
+
+def _looks_inverted(gray: np.ndarray) -> bool:
+    """White lines on a black sheet: the paper (most of the sheet and its border) is dark."""
+    if gray.size < 16:
+        return False
+    border = np.concatenate([gray[0], gray[-1], gray[:, 0], gray[:, -1]])
+    return bool(np.median(gray) < 0.35 and np.median(border) < 0.35 and gray.max() > 0.5)
+
+
 def read_drawing(path: str | os.PathLike, size: tuple[int, int] | None = None) -> np.ndarray:
     """Read a drawing file as (H,W) float32 with ink = 1.0, paper = 0.0.
 
-    Grayscale and RGB files: dark pixels are ink. RGBA files with any transparency: ink is opaque
-    dark paint (or the alpha itself for light strokes on a transparent sheet). ``size`` = (width,
-    height) conforms the drawing to that frame with :func:`conform` (fit, never stretch).
+    Grayscale and RGB files: dark pixels are ink; 16-bit grey and palette images are read by value.
+    RGBA files with any transparency: ink is opaque dark paint (or the alpha itself for light
+    strokes on a transparent sheet). A sheet of light lines on dark paper is flipped, with a
+    one-line warning. ``size`` = (width, height) conforms the drawing to that frame with
+    :func:`conform` (fit, never stretch). Files over :data:`MAX_DRAWING_PIXELS` (from the header),
+    decompression bombs, oversized text chunks and truncated files raise :class:`DrawingError`.
     """
-    from PIL import Image, UnidentifiedImageError
+    import logging
+    import warnings
+
+    from PIL import Image
 
     path = Path(path)
     if not path.is_file():
         raise DrawingError(f"{path}: drawing not found; give the path of a PNG or JPEG file")
     try:
-        with Image.open(path) as img:
-            img.load()
-            if img.mode in ("RGBA", "LA") or (img.mode == "P" and "transparency" in img.info):
-                rgba = np.asarray(img.convert("RGBA"), dtype=np.float32) / 255.0
-                alpha = rgba[..., 3]
-                if alpha.min() < 1.0:
-                    darkness = 1.0 - rgba[..., :3].mean(axis=-1)
-                    ink = alpha * np.maximum(darkness, 0.0)
-                    # A transparent sheet with white strokes would read as empty: fall back to alpha.
-                    if ink.max() < 0.05 and alpha.max() > 0.5:
-                        ink = alpha
-                    ink = np.clip(ink, 0.0, 1.0).astype(np.float32)
-                    return conform(ink, size) if size is not None else ink
-            gray = np.asarray(img.convert("L"), dtype=np.float32) / 255.0
-    except (UnidentifiedImageError, OSError) as exc:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", Image.DecompressionBombWarning)
+            with Image.open(path) as img:
+                width, height = img.size
+                if width * height > MAX_DRAWING_PIXELS:
+                    raise DrawingError(
+                        f"{path}: {width}x{height} pixels is over the {MAX_DRAWING_PIXELS}-pixel "
+                        "limit of a drawing; scale it down"
+                    )
+                img.load()
+                if img.mode in ("RGBA", "LA", "PA") or (
+                    img.mode == "P" and "transparency" in img.info
+                ):
+                    rgba = np.asarray(img.convert("RGBA"), dtype=np.float32) / 255.0
+                    alpha = rgba[..., 3]
+                    if alpha.min() < 1.0:
+                        darkness = 1.0 - rgba[..., :3].mean(axis=-1)
+                        ink = alpha * np.maximum(darkness, 0.0)
+                        # A transparent sheet with white strokes would read as empty: use alpha.
+                        if ink.max() < 0.05 and alpha.max() > 0.5:
+                            ink = alpha
+                        ink = np.clip(ink, 0.0, 1.0).astype(np.float32)
+                        return conform(ink, size) if size is not None else ink
+                gray = _gray_by_value(img)
+    except DrawingError:
+        raise
+    except (Image.DecompressionBombError, Image.DecompressionBombWarning):
         raise DrawingError(
-            f"{path}: not a readable image ({exc}); save it as PNG or JPEG"
+            f"{path}: too many pixels to decode safely (a decompression bomb?); scale it down"
+        ) from None
+    except MemoryError:
+        raise DrawingError(f"{path}: too large to decode in memory; scale it down") from None
+    except Exception as exc:  # Pillow raises OSError, ValueError (text chunks), SyntaxError, ...
+        reason = " ".join(str(exc).split())[:160] or type(exc).__name__
+        raise DrawingError(
+            f"{path}: not a readable image ({reason}); save it as PNG or JPEG"
         ) from None
     if gray.size == 0:
         raise DrawingError(f"{path}: the image is empty (0 pixels)")
+    if _looks_inverted(gray):
+        logging.getLogger(__name__).warning(
+            "%s: light lines on a dark sheet; reading it inverted (ink = the light lines)", path
+        )
+        gray = 1.0 - gray
     ink = (1.0 - gray).astype(np.float32)
     return conform(ink, size) if size is not None else ink
 

@@ -590,12 +590,9 @@ class Keyframes:
 
     @classmethod
     def from_json(cls, text: str, source: str = "keyframes JSON") -> Keyframes:
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise KeyframeError(
-                f"{source}: not valid JSON ({exc.msg} at line {exc.lineno})"
-            ) from None
+        from .jsonio import parse_json
+
+        data = parse_json(text, source, KeyframeError, advice="fix or re-save the keyframes")
         return cls.from_dict(data, source)
 
     def save(self, path: str | os.PathLike) -> Path:

@@ -46,6 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ConfigError, LineStyleError
+from .jsonio import parse_json
 
 log = logging.getLogger(__name__)
 
@@ -246,7 +247,7 @@ def load_maps(path: str | os.PathLike) -> GeometryMaps:
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as z:
-            norm = json.loads(str(z["normalisation"]))
+            norm = parse_json(str(z["normalisation"]), f"{path}:normalisation", MapsError)
             normalisation = MapNormalisation.from_dict(norm) if norm else None
             return GeometryMaps(
                 data=z["data"],

@@ -18,17 +18,21 @@ import logging
 import math
 import os
 from collections import OrderedDict
+from collections.abc import Sequence as _SequenceABC
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from . import _usd
-from .errors import StageError
+from .errors import StageError, usd_reason
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Camera", "Frame", "MeshRange", "RigidMotion", "Sequence", "open_stage"]
+__all__ = ["Camera", "Frame", "MeshRange", "RigidMotion", "Sequence", "TimeCodes", "open_stage"]
+
+#: the most frames a shot may have (11.5 hours at 24 fps); a larger range is a typo in the stage
+MAX_TIME_CODES = 1_000_000
 
 
 # --------------------------------------------------------------------------------------------------
@@ -424,6 +428,82 @@ class _NormalSplit:
         return cls(point, corner_vertex, expected, gather, bool(splits))
 
 
+class TimeCodes(_SequenceABC):
+    """The time codes ``start, start + 1, …, start + count - 1`` of a shot, made on demand.
+
+    Behaves like a read-only list of floats (``len``, indexing, slicing, iteration, ``in``,
+    equality with a list) without holding one: a stage's range costs nothing to open.
+    """
+
+    __slots__ = ("count", "start")
+
+    def __init__(self, start: float, count: int):
+        self.start = float(start)
+        self.count = int(count)
+
+    def __len__(self) -> int:
+        return self.count
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            r = range(self.count)[i]
+            if r.step == 1:
+                return TimeCodes(self.start + r.start, len(r))
+            return [self.start + k for k in r]
+        r = range(self.count)[i]  # IndexError past the end, negative indices from the end
+        return self.start + r
+
+    def __iter__(self):
+        start = self.start
+        for k in range(self.count):
+            yield start + k
+
+    def __reversed__(self):
+        for k in range(self.count - 1, -1, -1):
+            yield self.start + k
+
+    def nearest(self, t: float, tol: float = 1e-6) -> float | None:
+        """The time code within ``tol`` of ``t``, else None (arithmetic, not a search)."""
+        k = round(float(t) - self.start)
+        if 0 <= k < self.count and abs(self.start + k - float(t)) < tol:
+            return self.start + k
+        return None
+
+    def __contains__(self, t) -> bool:
+        try:
+            return self.nearest(float(t), 1e-12) is not None
+        except (TypeError, ValueError):
+            return False
+
+    def index(self, t, *args) -> int:
+        code = self.nearest(t, 1e-12)
+        if code is None:
+            raise ValueError(f"{t} is not a time code")
+        return int(round(code - self.start))
+
+    def between(self, lo: float, hi: float) -> TimeCodes:
+        """The time codes in ``[lo, hi]`` (1e-6 tolerance)."""
+        first = max(0, math.ceil(lo - 1e-6 - self.start))
+        last = min(self.count - 1, math.floor(hi + 1e-6 - self.start))
+        return TimeCodes(self.start + first, max(0, last - first + 1))
+
+    def __eq__(self, other) -> bool:
+        if isinstance(other, TimeCodes):
+            return (self.start, self.count) == (other.start, other.count) or (
+                self.count == other.count == 0
+            )
+        if isinstance(other, list | tuple):
+            return len(other) == self.count and all(a == b for a, b in zip(self, other))
+        return NotImplemented
+
+    __hash__ = None
+
+    def __repr__(self) -> str:
+        if not self.count:
+            return "TimeCodes([])"
+        return f"TimeCodes({_fmt_time(self.start)}..{_fmt_time(self.start + self.count - 1)})"
+
+
 def _rigid_inverse(matrix: np.ndarray) -> np.ndarray:
     return np.linalg.inv(matrix)
 
@@ -592,6 +672,12 @@ class Sequence:
     def check_time(self, t: float) -> float:
         """Return ``t`` as a float if it is one of the shot's time codes, else raise StageError."""
         t = float(t)
+        if not math.isfinite(t):
+            raise StageError(f"{self.path}: frame {t} is not a number; give a frame of the shot")
+        if isinstance(self.time_codes, TimeCodes):
+            code = self.time_codes.nearest(t)
+            if code is not None:
+                return code
         if not any(abs(t - tc) < 1e-6 for tc in self.time_codes):
             first, last = self.time_codes[0], self.time_codes[-1]
             raise StageError(
@@ -602,7 +688,7 @@ class Sequence:
 
     def select(self, frames: str | None = None, step: int = 1) -> list[float]:
         """Time codes matching ``"A:B"`` (inclusive), ``"A"``, or all, every ``step``-th."""
-        codes = list(self.time_codes)
+        codes = self.time_codes
         if frames:
             text = str(frames).strip()
             try:
@@ -616,13 +702,18 @@ class Sequence:
                 raise StageError(
                     f"{self.path}: frame range {frames!r} is not A:B or A (e.g. 1:48)"
                 ) from None
-            codes = [t for t in codes if lo - 1e-6 <= t <= hi + 1e-6]
+            if not (math.isfinite(lo) and math.isfinite(hi)):
+                raise StageError(f"{self.path}: frame range {frames!r} must be finite numbers")
+            if isinstance(codes, TimeCodes):
+                codes = codes.between(lo, hi)
+            else:
+                codes = [t for t in codes if lo - 1e-6 <= t <= hi + 1e-6]
             if not codes:
                 raise StageError(
                     f"{self.path}: frame range {frames!r} holds no frame of the shot "
                     f"({_fmt_time(self.time_codes[0])}..{_fmt_time(self.time_codes[-1])})"
                 )
-        return codes[:: max(1, int(step))]
+        return list(codes[:: max(1, int(step))])
 
     # -- frames -------------------------------------------------------------------------------
     def frame(self, t: float) -> Frame:
@@ -792,6 +883,12 @@ class Sequence:
             indices = np.asarray(mesh.GetFaceVertexIndicesAttr().Get(t) or [], np.int64)
             raw = mesh.GetPointsAttr().Get(t)
             n_points = 0 if raw is None else len(raw)
+            if counts.size and (counts.min() < 0 or int(counts.sum()) != len(indices)):
+                raise StageError(
+                    f"{self.path}: {src.path} faceVertexCounts add up to {int(counts.sum())} but it "
+                    f"has {len(indices)} faceVertexIndices at frame {_fmt_time(t)}; the mesh is "
+                    "corrupt — re-export it"
+                )
             tris = _triangulate(counts, indices)
             if len(tris) and (tris.min() < 0 or tris.max() >= n_points):
                 raise StageError(
@@ -923,6 +1020,7 @@ class Sequence:
         usd_cam = UsdGeom.Camera(self.stage.GetPrimAtPath(self.camera_path))
         gf = usd_cam.GetCamera(t)
         projection = str(usd_cam.GetProjectionAttr().Get(t) or "perspective")
+        _check_camera(self.path, self.camera_path, t, gf, projection)
         # As Gf.Frustum: scale and shear in the camera's world transform are dropped (position and an
         # orthonormal rotation are kept); apertures and clipping range stay as authored, in world
         # units — what DCCs that export a scaled root (centimetre shots) write.
@@ -1026,6 +1124,34 @@ class Sequence:
         }
 
 
+def _check_camera(path: Path, prim: str, t: float, gf, projection: str) -> None:
+    """Refuse a camera that would render a wrong frame silently (a negative focal length turns
+    the image 180°, an inverted clipping range changes the depth channel)."""
+    where = f"{path}: camera {prim} at frame {_fmt_time(t)}"
+    values = {
+        "focalLength": float(gf.focalLength),
+        "horizontalAperture": float(gf.horizontalAperture),
+        "verticalAperture": float(gf.verticalAperture),
+    }
+    for name, value in values.items():
+        if name == "focalLength" and projection == "orthographic":
+            continue  # an orthographic camera has no focal length in its projection
+        if not (math.isfinite(value) and value > 0):
+            raise StageError(f"{where}: {name} is {value:g}; it must be > 0 — fix the camera")
+    offsets = (float(gf.horizontalApertureOffset), float(gf.verticalApertureOffset))
+    if not all(math.isfinite(v) for v in offsets):
+        raise StageError(f"{where}: an aperture offset is not finite; fix the camera")
+    near, far = float(gf.clippingRange.min), float(gf.clippingRange.max)
+    if not (math.isfinite(near) and math.isfinite(far) and 0 < near < far):
+        raise StageError(
+            f"{where}: clippingRange ({near:g}, {far:g}) must satisfy 0 < near < far; "
+            "fix the camera"
+        )
+    matrix = np.array(gf.transform, dtype=np.float64)
+    if not np.all(np.isfinite(matrix)) or abs(np.linalg.det(matrix[:3, :3])) < 1e-300:
+        raise StageError(f"{where}: its transform is singular or not finite; fix the camera")
+
+
 def _fmt_time(t: float) -> str:
     return str(int(t)) if float(t).is_integer() else f"{t:g}"
 
@@ -1050,26 +1176,76 @@ def _open_usd(path: Path):
     try:
         stage = Usd.Stage.Open(str(path))
     except Tf.ErrorException as exc:
-        first = str(exc).strip().splitlines()
-        detail = first[-1].strip() if first else "unreadable"
-        raise StageError(f"{path}: not a readable USD file ({detail[:120]})") from None
+        raise StageError(f"{path}: not a readable USD file ({usd_reason(exc)})") from None
     if stage is None:
         raise StageError(f"{path}: not a readable USD file")
     return stage
 
 
-def _time_codes(stage, path: Path, sources: list[_MeshSource]) -> list[float]:
+def _time_codes(stage, path: Path, sources: list[_MeshSource], camera: str | None) -> TimeCodes:
+    """The shot's frames: the authored start..end range, else the range spanned by the time samples
+    of everything that animates (points, topology, visibility, transforms up the hierarchy,
+    skeletal animation, the camera), else one frame at 0."""
     if stage.HasAuthoredTimeCodeRange():
         start, end = stage.GetStartTimeCode(), stage.GetEndTimeCode()
+        if not (math.isfinite(start) and math.isfinite(end)):
+            raise StageError(f"{path}: the time range is not finite; fix startTimeCode/endTimeCode")
         if end < start:
             raise StageError(
                 f"{path}: empty time range (startTimeCode {start:g} > endTimeCode {end:g}); "
                 "fix the stage's time range"
             )
-        n = int(math.floor(end - start + 1e-9)) + 1
-        return [float(start + i) for i in range(n)]
-    # No authored range: the union of the meshes' and their transforms' time samples, else one frame.
-    return [0.0]
+    else:
+        samples = _sample_range(stage, sources, camera)
+        if samples is None:
+            return TimeCodes(0.0, 1)
+        start, end = samples
+        log.info(
+            "%s: no authored time range; using frames %s..%s from the time samples",
+            path,
+            _fmt_time(start),
+            _fmt_time(end),
+        )
+    n = int(math.floor(end - start + 1e-9)) + 1
+    if n > MAX_TIME_CODES:
+        raise StageError(
+            f"{path}: time range {_fmt_time(start)}..{_fmt_time(end)} holds {n} frames, over the "
+            f"{MAX_TIME_CODES} a shot may have; fix startTimeCode/endTimeCode"
+        )
+    return TimeCodes(start, n)
+
+
+def _sample_range(stage, sources: list[_MeshSource], camera: str | None):
+    """(first, last) time sample of the attributes that move the shot, or None if none is sampled."""
+    from pxr import Usd
+
+    prims: dict[str, object] = {}
+    for src in sources:
+        p = src.prim
+        while p and p.GetPath() != p.GetPath().absoluteRootPath:  # the mesh and its ancestors
+            prims.setdefault(str(p.GetPath()), p)
+            p = p.GetParent()
+        if src.skinning is not None:
+            skel_query = src.skinning[1]
+            anim = skel_query.GetAnimQuery()
+            if anim:
+                prims.setdefault(str(anim.GetPrim().GetPath()), anim.GetPrim())
+    if camera:
+        p = stage.GetPrimAtPath(camera)
+        while p and p.GetPath() != p.GetPath().absoluteRootPath:
+            prims.setdefault(str(p.GetPath()), p)
+            p = p.GetParent()
+    lo, hi = math.inf, -math.inf
+    for prim in prims.values():
+        for attr in prim.GetAttributes():
+            if attr.GetNumTimeSamples() == 0:
+                continue
+            interval = attr.GetTimeSamplesInInterval(Usd.Interval.GetFullInterval())
+            if interval:
+                lo, hi = min(lo, interval[0]), max(hi, interval[-1])
+    if not math.isfinite(lo):
+        return None
+    return float(lo), float(hi)
 
 
 def open_stage(
@@ -1146,8 +1322,8 @@ def open_stage(
         log.warning("%s: %s", path, msg)
 
     camera_path, camera_source = _resolve_camera(stage, path, camera)
-    time_codes = _time_codes(stage, path, sources)
-    fps = float(stage.GetFramesPerSecond() or stage.GetTimeCodesPerSecond() or 24.0)
+    time_codes = _time_codes(stage, path, sources, camera_path)
+    fps = _fps(stage, path)
     up_axis = str(UsdGeom.GetStageUpAxis(stage))
     seq = Sequence(path, stage, sources, time_codes, fps, up_axis, camera_path, subdivide, warnings)
     seq._instancers = instancers
@@ -1156,6 +1332,20 @@ def open_stage(
     if camera_path is not None:
         log.debug("%s: drawing through %s (%s)", path, camera_path, camera_source)
     return seq
+
+
+def _fps(stage, path: Path) -> float:
+    """Frames per second (the stage's framesPerSecond, 24 when unauthored); it and
+    timeCodesPerSecond must be > 0."""
+    root = stage.GetRootLayer()
+    for key, authored, value in (
+        ("framesPerSecond", root.HasFramesPerSecond(), stage.GetFramesPerSecond()),
+        ("timeCodesPerSecond", root.HasTimeCodesPerSecond(), stage.GetTimeCodesPerSecond()),
+    ):
+        value = float(value)
+        if authored and not (math.isfinite(value) and value > 0):
+            raise StageError(f"{path}: {key} is {value:g}; it must be > 0 — fix the stage metadata")
+    return float(stage.GetFramesPerSecond() or 24.0)
 
 
 def _camera_prim_error(stage, path: Path, camera: str, where: str) -> str | None:

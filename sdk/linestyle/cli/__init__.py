@@ -88,6 +88,50 @@ class _Group(click.Group):
         except LineStyleError as exc:
             click.echo(f"error: {exc}", err=True)
             sys.exit(exc.exit_code)
+        except OSError as exc:  # an I/O failure outside the checked boundaries: still one line
+            where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+            click.echo(
+                f"error: {where}{exc.strerror or exc}; check the path and free space", err=True
+            )
+            sys.exit(2)
+        except MemoryError:
+            click.echo("error: out of memory; use a smaller --size or fewer frames", err=True)
+            sys.exit(2)
+
+
+class FiniteFloat(click.ParamType):
+    """A float that must be finite (``nan``/``inf`` refused) and within optional bounds;
+    ``min_open`` makes the lower bound exclusive (``FiniteFloat(0, min_open=True)`` is "> 0")."""
+
+    name = "number"
+
+    def __init__(self, min: float | None = None, max: float | None = None, min_open: bool = False):
+        self.min, self.max, self.min_open = min, max, min_open
+
+    def convert(self, value, param, ctx):
+        import math
+
+        if isinstance(value, float) and math.isfinite(value):
+            number = value
+        else:
+            try:
+                number = float(value)
+            except (TypeError, ValueError):
+                self.fail(f"{value!r} is not a number", param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        if self.min is not None and (number <= self.min if self.min_open else number < self.min):
+            self.fail(
+                f"{number:g} must be {'>' if self.min_open else '>='} {self.min:g}", param, ctx
+            )
+        if self.max is not None and number > self.max:
+            self.fail(f"{number:g} must be <= {self.max:g}", param, ctx)
+        return number
+
+
+POSITIVE = FiniteFloat(0.0, min_open=True)  # > 0 and finite
+FINITE = FiniteFloat()
+THREADS = click.IntRange(0, 1024)
 
 
 def setup_logging(quiet: bool = False, verbose: bool = False) -> None:

@@ -6,12 +6,22 @@ from pathlib import Path
 
 import click
 
-from . import camera_option, model_option, output_option, quiet, renderer_option, subdivide_option
+from . import (
+    FINITE,
+    POSITIVE,
+    THREADS,
+    camera_option,
+    model_option,
+    output_option,
+    quiet,
+    renderer_option,
+    subdivide_option,
+)
 
 
 @click.command("embed")
 @click.argument("stage", type=click.Path(path_type=Path))
-@click.option("--frame", "t", required=True, type=float, help="Time code the drawing was made at.")
+@click.option("--frame", "t", required=True, type=FINITE, help="Time code the drawing was made at.")
 @click.option(
     "--drawing",
     required=True,
@@ -33,8 +43,10 @@ from . import camera_option, model_option, output_option, quiet, renderer_option
 @click.option(
     "--steps", default=50, show_default=True, type=click.IntRange(1), help="Optimiser iterations."
 )
-@click.option("--time-budget", default=None, type=float, help="Seconds; keep the best code so far.")
-@click.option("--threads", default=0, type=int, help="ONNX Runtime threads (0: all cores).")
+@click.option(
+    "--time-budget", default=None, type=POSITIVE, help="Seconds; keep the best code so far."
+)
+@click.option("--threads", default=0, type=THREADS, help="ONNX Runtime threads (0: all cores).")
 def embed_command(
     stage,
     t,

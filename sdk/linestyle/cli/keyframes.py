@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from . import camera_option, subdivide_option
+from . import FINITE, camera_option, subdivide_option
 
 _sidecar_option = click.option(
     "--sidecar",
@@ -21,7 +21,7 @@ _frame_option = click.option(
     "-f",
     "frame",
     required=True,
-    type=float,
+    type=FINITE,
     metavar="T",
     help="Time code of the keyframe.",
 )
@@ -185,7 +185,11 @@ def _read_code(path: Path):
 
     try:
         if path.suffix == ".json":
-            code = np.asarray(json.loads(path.read_text()), dtype=np.float32)
+            from ..jsonio import read_json
+
+            data = read_json(path, KeyframeError, max_bytes=1 << 24, allow_nan=False,
+                             advice="give a JSON list of numbers or a .npy")  # fmt: skip
+            code = np.asarray(data, dtype=np.float32)
         else:
             code = np.load(path, allow_pickle=False)
     except FileNotFoundError:

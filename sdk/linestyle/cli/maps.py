@@ -101,11 +101,14 @@ def maps_command(
         raise OutputError(f"{out}: exists and is not a folder; give an output folder")
     normalisation = None
     if norm_path is not None:
+        from ..jsonio import read_json
+
+        if not norm_path.is_file():
+            raise MapsError(f"{norm_path}: normalisation file not found")
+        data = read_json(norm_path, MapsError, advice="pass a normalisation.json of linestyle maps")
         try:
-            normalisation = MapNormalisation.from_dict(json.loads(norm_path.read_text()))
-        except FileNotFoundError:
-            raise MapsError(f"{norm_path}: normalisation file not found") from None
-        except (OSError, ValueError) as exc:
+            normalisation = MapNormalisation.from_dict(data)
+        except (AttributeError, KeyError, TypeError, ValueError) as exc:
             raise MapsError(f"{norm_path}: not a normalisation JSON ({exc})") from None
 
     seq = open_stage(stage, camera=camera, prim=prim, subdivide=subdivide)

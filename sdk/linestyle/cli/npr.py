@@ -9,6 +9,7 @@ import click
 
 from ..errors import ConfigError, OutputError
 from . import (
+    POSITIVE,
     camera_option,
     frames_option,
     output_option,
@@ -67,7 +68,7 @@ def parse_levels(values: tuple[str, ...]) -> dict[str, int]:
     help="Level of a family: 0 = most lines (default) … 3 = fewest. Repeatable.",
 )
 @click.option("--svg", is_flag=True, help="Also write one SVG per frame (a <path> per polyline).")
-@click.option("--width", type=float, default=None, help="Stroke width in px (default H/256).")
+@click.option("--width", type=POSITIVE, default=None, help="Stroke width in px (default H/256).")
 @frames_option
 @click.option("--size", default="512", show_default=True, metavar="N|WxH", help="Image size.")
 @camera_option

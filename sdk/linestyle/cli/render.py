@@ -8,8 +8,9 @@ from pathlib import Path
 
 import click
 
-from ..errors import DrawingError, OutputError
+from ..errors import DrawingError, KeyframeError, OutputError
 from . import (
+    THREADS,
     camera_option,
     echo_result,
     frames_option,
@@ -144,7 +145,7 @@ def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path |
 @click.option("--resume", is_flag=True, help="Skip frames whose PNG already exists.")
 @click.option("--transparent", is_flag=True, help="Black ink on a transparent background.")
 @renderer_option
-@click.option("--threads", default=0, type=int, help="ONNX Runtime threads (0: all cores).")
+@click.option("--threads", default=0, type=THREADS, help="ONNX Runtime threads (0: all cores).")
 @click.option(
     "--batch",
     default=8,
@@ -265,8 +266,15 @@ def render_command(
             f"{out}: cannot write frames here ({exc.strerror}); choose -o elsewhere"
         ) from None
     pairs = [_parse_keyframe(k) for k in keyframes]
-    for t, _ in pairs:
-        seq.check_time(t)
+    seen: dict[float, Path] = {}
+    for t, drawing_path in pairs:
+        code = seq.check_time(t)
+        if code in seen:
+            raise KeyframeError(
+                f"--keyframe: frame {code:g} is given twice ({seen[code]} and {drawing_path}); "
+                "give one drawing per frame"
+            )
+        seen[code] = drawing_path
     # One concrete backend for the whole render, the same on every host (never chosen by DISPLAY),
     # and recorded in the manifest.
     with Rasterizer(size, renderer) as probe_raster:
@@ -366,10 +374,17 @@ def render_command(
 
     todo = times
     if resume:
-        todo = [t for t in times if not (out / frame_filename(t)).is_file()]
-        skipped = len(times) - len(todo)
-        if skipped and not quiet():
-            click.echo(f"resume: {skipped} of {len(times)} frames already written", err=True)
+        done, damaged, stale = finished_frames(out, times, size)
+        todo = [t for t in times if t not in done]
+        if not quiet() and (done or damaged or stale):
+            click.echo(
+                f"resume: {len(done)} of {len(times)} frames already written"
+                + (f"; re-rendering {len(damaged)} unreadable or truncated "
+                   f"({', '.join(p.name for p in damaged[:3])}{' …' if len(damaged) > 3 else ''})"
+                   if damaged else "")
+                + (f"; removed {len(stale)} stale temporary file(s)" if stale else ""),
+                err=True,
+            )  # fmt: skip
     stats = RenderStats()
     start = time.perf_counter()
     written = []
@@ -597,6 +612,48 @@ def _render_line_sets(
         },
         as_json,
     )
+
+
+def finished_frames(out: Path, times, size: tuple[int, int]):
+    """What ``--resume`` may keep: (time codes whose frame decodes completely at ``size``, frame
+    files that do not and will be re-rendered, stale temporary files that were removed).
+
+    A frame counts as finished only when it is a PNG of the expected size that decodes to the
+    last row (a 0-byte or truncated file from a killed run, or another size, is re-rendered).
+    Temporary files of interrupted atomic writes of these frames (``.<frame>.*.tmp``) are deleted.
+    """
+    import contextlib
+    import warnings
+
+    from PIL import Image
+
+    from ..render import frame_filename
+
+    stale = []
+    done, damaged = set(), []
+    for t in times:
+        path = out / frame_filename(t)
+        # Only this run's frames: a farm chunk running beside it owns its own temporary files.
+        for tmp in sorted(out.glob(f".{path.name}.*.tmp")):
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+                stale.append(tmp)
+        if not path.is_file():
+            continue
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                with Image.open(path) as img:
+                    ok = img.format == "PNG" and tuple(img.size) == tuple(size)
+                    if ok:
+                        img.load()
+        except Exception:  # Pillow's truncated / corrupt file errors are several types
+            ok = False
+        if ok:
+            done.add(t)
+        else:
+            damaged.append(path)
+    return done, damaged, stale
 
 
 def _write_preview(path: Path, drawings, fps: float, step: int = 1) -> None:

@@ -7,7 +7,15 @@ from pathlib import Path
 
 import click
 
-from . import camera_option, model_option, quiet, renderer_option, subdivide_option
+from . import (
+    THREADS,
+    FiniteFloat,
+    camera_option,
+    model_option,
+    quiet,
+    renderer_option,
+    subdivide_option,
+)
 
 log = logging.getLogger(__name__)
 
@@ -44,13 +52,13 @@ log = logging.getLogger(__name__)
     "--budget",
     default=10.0,
     show_default=True,
-    type=click.FloatRange(0.1, 600),
+    type=FiniteFloat(0.1, 600),
     help="Seconds of L-BFGS refinement per keyframe.",
 )
 @click.option("--style", default=None, metavar="PRESET",
               help="Bundle preset for frames before the first keyframe.")  # fmt: skip
 @renderer_option
-@click.option("--threads", default=0, type=int, help="ONNX Runtime threads (0: all cores).")
+@click.option("--threads", default=0, type=THREADS, help="ONNX Runtime threads (0: all cores).")
 def studio_command(
     stage, model_path, camera, port, host, allow_hosts, output, no_browser, budget, style,
     renderer, threads, subdivide="auto",

@@ -245,15 +245,9 @@ def _parse(data, where: str) -> StyleSet:
 
 @lru_cache(maxsize=8)
 def _load_cached(path: str, mtime: float) -> StyleSet:
-    try:
-        with open(path, encoding="utf-8") as handle:
-            data = json.load(handle)
-    except json.JSONDecodeError as exc:
-        raise StrokeError(
-            f"style set {path}: not valid JSON (line {exc.lineno}: {exc.msg}); fix or re-export it"
-        ) from None
-    except UnicodeDecodeError:
-        raise StrokeError(f"style set {path}: not a UTF-8 text file") from None
+    from ..jsonio import read_json
+
+    data = read_json(path, StrokeError, where=f"style set {path}", advice="fix or re-export it")
     return _parse(data, path)
 
 

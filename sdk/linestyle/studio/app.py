@@ -541,6 +541,10 @@ def _float_param(request, name: str, default: float) -> float:
     return out
 
 
+class _BadBody(LineStyleError):
+    """A request body that is not a small JSON document (answered 400)."""
+
+
 async def _json_body(request) -> dict:
     ctype = request.headers.get("content-type", "")
     raw = await request.body()
@@ -548,10 +552,10 @@ async def _json_body(request) -> dict:
         return {}
     if not ctype.startswith("application/json"):
         raise StudioHTTPError(415, "send a JSON body (Content-Type: application/json)")
-    try:
-        body = json.loads(raw)
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        raise StudioHTTPError(400, "the request body is not valid JSON") from None
+    from ..jsonio import parse_json
+
+    # Depth-limited: a deeply nested body is a 400, never a RecursionError (500).
+    body = parse_json(raw, "request body", _BadBody, max_depth=32, advice="send a flat JSON object")
     if not isinstance(body, dict):
         raise StudioHTTPError(400, "the request body must be a JSON object")
     return body

@@ -305,7 +305,11 @@ def decode_image(data: bytes, config: SecurityConfig):
         raise StudioHTTPError(400, "the drawing file is empty; upload a PNG")
     try:
         img = Image.open(io.BytesIO(data))
-    except (UnidentifiedImageError, OSError, ValueError):
+    except Image.DecompressionBombError:
+        raise StudioHTTPError(
+            413, f"the drawing has more pixels than {config.max_image_pixels}; upload a smaller one"
+        ) from None
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError, EOFError):
         raise StudioHTTPError(
             400, "the upload is not a readable image; upload a PNG (or JPEG / WebP)"
         ) from None
@@ -325,7 +329,7 @@ def decode_image(data: bytes, config: SecurityConfig):
         raise StudioHTTPError(400, "the drawing has no pixels")
     try:
         img.load()
-    except (OSError, ValueError, Image.DecompressionBombError):
+    except (OSError, ValueError, SyntaxError, EOFError, Image.DecompressionBombError):
         raise StudioHTTPError(
             400, "the image cannot be decoded (truncated or corrupt); save it again as PNG"
         ) from None

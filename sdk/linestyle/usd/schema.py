@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import KeyframeError
+from ..jsonio import parse_json
 from ..keyframes import Keyframes
 
 log = logging.getLogger(__name__)
@@ -287,8 +288,8 @@ def read_keyframes(prim, source: str | None = None) -> Keyframes:
         report = None
         if i < len(reports) and reports[i]:
             try:
-                report = json.loads(reports[i])
-            except json.JSONDecodeError:
+                report = parse_json(str(reports[i]), where, KeyframeError, max_bytes=1 << 22)
+            except KeyframeError:
                 log.warning("%s: keyframe %g has an unreadable embedding report", where, times[i])
         appearance = None
         if i < len(appearances) and appearances[i]:
