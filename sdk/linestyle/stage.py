@@ -1217,8 +1217,6 @@ def _time_codes(stage, path: Path, sources: list[_MeshSource], camera: str | Non
 
 def _sample_range(stage, sources: list[_MeshSource], camera: str | None):
     """(first, last) time sample of the attributes that move the shot, or None if none is sampled."""
-    from pxr import Usd
-
     prims: dict[str, object] = {}
     for src in sources:
         p = src.prim
@@ -1240,9 +1238,9 @@ def _sample_range(stage, sources: list[_MeshSource], camera: str | None):
         for attr in prim.GetAttributes():
             if attr.GetNumTimeSamples() == 0:
                 continue
-            interval = attr.GetTimeSamplesInInterval(Usd.Interval.GetFullInterval())
-            if interval:
-                lo, hi = min(lo, interval[0]), max(hi, interval[-1])
+            samples = attr.GetTimeSamples()  # sorted
+            if samples:
+                lo, hi = min(lo, samples[0]), max(hi, samples[-1])
     if not math.isfinite(lo):
         return None
     return float(lo), float(hi)

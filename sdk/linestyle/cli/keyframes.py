@@ -189,6 +189,10 @@ def _read_code(path: Path):
 
             data = read_json(path, KeyframeError, max_bytes=1 << 24, allow_nan=False,
                              advice="give a JSON list of numbers or a .npy")  # fmt: skip
+            if not isinstance(data, list) or not all(
+                isinstance(v, int | float) and not isinstance(v, bool) for v in data
+            ):
+                raise KeyframeError(f"{path}: a JSON code is a flat list of numbers")
             code = np.asarray(data, dtype=np.float32)
         else:
             code = np.load(path, allow_pickle=False)
@@ -196,8 +200,17 @@ def _read_code(path: Path):
         raise KeyframeError(
             f"{path}: code file not found; give a .npy written by `linestyle embed`"
         ) from None
-    except (OSError, ValueError) as exc:
-        raise KeyframeError(f"{path}: not a readable .npy code ({exc})") from None
+    except (OSError, ValueError, EOFError) as exc:
+        reason = " ".join(str(exc).split())[:160]
+        raise KeyframeError(f"{path}: not a readable .npy code ({reason})") from None
+    if not isinstance(code, np.ndarray) or not (
+        np.issubdtype(code.dtype, np.floating) or np.issubdtype(code.dtype, np.integer)
+    ):
+        raise KeyframeError(f"{path}: the code is not an array of numbers; give one from `embed`")
+    if code.ndim != 1:
+        raise KeyframeError(
+            f"{path}: the code has shape {code.shape}; a style code is one vector (z_dim,)"
+        )
     return np.asarray(code, dtype=np.float32)
 
 

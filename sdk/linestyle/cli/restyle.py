@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from . import output_option, subdivide_option
+from . import POSITIVE, FiniteFloat, output_option, subdivide_option
 
 
 @click.command("restyle")
@@ -46,14 +46,15 @@ from . import output_option, subdivide_option
 @click.option(
     "--boil", is_flag=True, help="Folders: restyle every frame afresh (no stroke identity)."
 )
-@click.option("--threshold", default=0.5, show_default=True, help="Ink level of a line pixel.")
+@click.option("--threshold", default=0.5, show_default=True, type=FiniteFloat(0.0, 1.0, min_open=True),
+              help="Ink level of a line pixel.")  # fmt: skip
 @click.option(
     "--preview",
     default=None,
     type=click.Path(dir_okay=False, path_type=Path),
     help="Folders: also write a preview GIF.",
 )
-@click.option("--fps", default=24.0, show_default=True, help="Preview frame rate.")
+@click.option("--fps", default=24.0, show_default=True, type=POSITIVE, help="Preview frame rate.")
 @click.option(
     "--stage",
     "stage_path",

@@ -212,6 +212,25 @@ def _width(value: str | None) -> float:
     return float(found[0]) if found else 1.0
 
 
+#: limits of an SVG drawing read as strokes (file bytes, canvas pixels per side)
+MAX_SVG_BYTES = 64 * 1024 * 1024
+MAX_SVG_SIDE = 16384
+
+
+def check_svg_size(width: float, height: float, path) -> tuple[int, int]:
+    """The canvas ``(width, height)`` of an SVG as whole pixels, refused (StrokeError) when not
+    finite, not positive or over :data:`MAX_SVG_SIDE` per side."""
+    for name, value in (("width", width), ("height", height)):
+        if not (math.isfinite(value) and value > 0):
+            raise StrokeError(f"{path}: SVG {name} {value!r} is not a positive finite size; fix it")
+        if value > MAX_SVG_SIDE:
+            raise StrokeError(
+                f"{path}: SVG {name} {value:.6g} px is over the {MAX_SVG_SIDE}-px limit; scale "
+                "the drawing down"
+            )
+    return max(1, math.ceil(width)), max(1, math.ceil(height))
+
+
 def read_svg_strokes(
     path: str | os.PathLike, skip_ids: Sequence[str] = (), with_groups: bool = False
 ):
@@ -223,6 +242,11 @@ def read_svg_strokes(
     path = Path(path)
     if not path.is_file():
         raise StrokeError(f"{path}: SVG file not found")
+    if path.stat().st_size > MAX_SVG_BYTES:
+        raise StrokeError(
+            f"{path}: {path.stat().st_size} bytes, over the {MAX_SVG_BYTES}-byte limit of an SVG "
+            "drawing; simplify it"
+        )
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as exc:
@@ -274,10 +298,25 @@ def read_svg_strokes(
             if len(poly) < 2:
                 continue
             pts = poly @ matrix[:2, :2].T + matrix[:2, 2]
-            strokes.append(Stroke(pts, width, id=el.get("id")))
+            try:
+                strokes.append(Stroke(pts, width, id=el.get("id")))
+            except StrokeError as exc:
+                raise StrokeError(f"{path}: element {el.get('id') or tag!r}: {exc}") from None
             groups.append(ancestors)
 
     visit(root, np.eye(3), {}, ())
+    for stroke in strokes:
+        if not (np.all(np.isfinite(stroke.points)) and np.all(np.isfinite(stroke.thickness))):
+            raise StrokeError(
+                f"{path}: element {stroke.id or 'a path'!r} has coordinates or a stroke width "
+                "that are not finite numbers; fix the SVG"
+            )
+        extent = float(np.abs(stroke.points).max(initial=0.0))
+        if extent > MAX_SVG_SIDE * 16:
+            raise StrokeError(
+                f"{path}: element {stroke.id or 'a path'!r} lies {extent:.3g} px from the origin; "
+                f"an SVG drawing must fit in {MAX_SVG_SIDE} px — fix its coordinates"
+            )
     if skipped_fill:
         log.warning(
             "%s: skipped %d filled shape(s) without a stroke; draw lines as stroked paths",

@@ -170,8 +170,21 @@ def find_style_prim(stage):
 def _get(prim, name: str):
     attr = prim.GetAttribute(name)
     if attr and attr.HasAuthoredValue():
+        expected = _type_names().get(name)
+        if expected is not None and attr.GetTypeName().type != expected.type:
+            raise KeyframeError(
+                f"{prim.GetStage().GetRootLayer().identifier}: {prim.GetPath()}.{name} is authored "
+                f"as {attr.GetTypeName()}, expected {expected}; the layer is damaged — restore it "
+                "from version control or re-add the keyframes"
+            )
         value = attr.Get()
         if value is not None:
+            if expected is not None and not isinstance(value, type(expected.defaultValue)):
+                raise KeyframeError(
+                    f"{prim.GetStage().GetRootLayer().identifier}: {prim.GetPath()}.{name} holds "
+                    f"a {type(value).__name__}, expected {expected}; the layer is damaged — "
+                    "restore it from version control or re-add the keyframes"
+                )
             return value
     return FALLBACKS[name]
 
