@@ -185,6 +185,9 @@ def file_lock(path: str | os.PathLike) -> Iterator[None]:
                 return
             target = Path(key)
             lock_path = target.with_name(f".{target.name}.lock")
+            if not target.parent.is_dir():  # nothing can be written there yet: the caller says so
+                yield
+                return
             try:
                 fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o666 & ~_UMASK)
             except OSError as exc:
