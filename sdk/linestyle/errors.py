@@ -62,6 +62,22 @@ _USD_ERROR = re.compile(r"Error in '[^']*' at line \d+ in file [^:]+ : '(.*?)'\s
 _GENERIC_REASONS = ("Failed to open layer", "Cannot open layer", "Could not open")
 
 
+def _error_text(exc: BaseException | str) -> str:
+    """``str(exc)``, or what can be read of a Tf error whose text is not valid UTF-8 (its
+    commentary then fails to decode: the file itself holds bytes that are not text)."""
+    try:
+        return str(exc)
+    except Exception:
+        pass
+    parts = []
+    for error in getattr(exc, "args", ()):
+        try:
+            parts.append(str(error.commentary))
+        except Exception:
+            parts.append("the file holds bytes that are not UTF-8 text")
+    return "\n".join(f"Error in '' at line 0 in file x : '{p}'" for p in parts) or "unreadable"
+
+
 def usd_reason(exc: BaseException | str, limit: int = 200) -> str:
     """USD's own reason for an error, as one line: the text of its last specific diagnostic, without
     the C++ location prefix (``Error in '…UsdStage::Open' at line 1287 in file …``).
@@ -70,7 +86,7 @@ def usd_reason(exc: BaseException | str, limit: int = 200) -> str:
     specific reason USD gave (the first one that is not a generic "Failed to open layer"), with the
     file's own path removed from its front (the caller names the file).
     """
-    text = str(exc)
+    text = _error_text(exc)
     reasons = []
     for block in re.split(r"\n\s*(?=Error in ')", "\n" + text.strip()):
         block = block.strip()
