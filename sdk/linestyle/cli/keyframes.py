@@ -207,6 +207,8 @@ def _read_code(path: Path):
         np.issubdtype(code.dtype, np.floating) or np.issubdtype(code.dtype, np.integer)
     ):
         raise KeyframeError(f"{path}: the code is not an array of numbers; give one from `embed`")
+    if code.ndim == 2 and code.shape[0] == 1:  # a batch of one, as model.embed can return
+        code = code[0]
     if code.ndim != 1:
         raise KeyframeError(
             f"{path}: the code has shape {code.shape}; a style code is one vector (z_dim,)"
