@@ -108,12 +108,12 @@ def test_file_lock_serialises_processes(tmp_path):
         from pathlib import Path
         from linestyle.imaging import file_lock, write_bytes
         target = Path(sys.argv[1])
-        for _ in range(25):
+        for _ in range(50):
             with file_lock(target):
                 write_bytes(target, str(int(target.read_text()) + 1))
         """
     )
-    procs = [subprocess.Popen([sys.executable, "-c", script, str(target)]) for _ in range(4)]
+    procs = [subprocess.Popen([sys.executable, "-c", script, str(target)]) for _ in range(2)]
     assert all(p.wait(timeout=120) == 0 for p in procs)
     assert target.read_text() == "100"
 

@@ -36,7 +36,8 @@ def _launches(n, small_shot, tiny_model, tmp_path):
 
 
 def test_url_is_printed_only_when_the_server_listens(small_shot, tiny_model, tmp_path):
-    _launches(3, small_shot, tiny_model, tmp_path)
+    # One launch here, one more in test_parallel_saves_are_serialised; 100 in the slow test.
+    _launches(1, small_shot, tiny_model, tmp_path)
 
 
 @pytest.mark.slow
@@ -84,6 +85,7 @@ def test_parallel_saves_are_serialised(small_shot, tiny_model, tmp_path):
     side = sidecar_path(shot)
     frames = [0, 2, 5]
     with Studio(shot, tiny_model, tmp_path / "out") as studio:
+        _connect_at_once(studio.port)
         with httpx.Client(base_url=studio.base, headers=studio.headers, timeout=60) as client:
             _add_keyframes(client, frames)
 
