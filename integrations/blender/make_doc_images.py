@@ -40,6 +40,7 @@ def workbench(scene, path: Path, frame: int, show_mesh=True, show_gp=(), size=(3
     if scene.world is None:
         scene.world = bpy.data.worlds.new("World")
     scene.world.color = (1.0, 1.0, 1.0)
+    scene.view_settings.view_transform = "Standard"  # white paper stays white, ink black
     for ob in scene.objects:
         if ob.type == "MESH":
             ob.hide_render = not show_mesh
@@ -71,7 +72,7 @@ def main(out: Path) -> None:
         setattr(s, f"npr_{name}", name in ("contours", "suggestive"))
     s.npr_level = 1
     bpy.ops.linestyle.npr_preview()
-    sketch = workbench(scene, tmp / "sketch.png", 21, show_gp=(ops.SKETCH,))
+    sketch = workbench(scene, tmp / "sketch.png", 21, show_gp=(ops.SKETCH,), size=(640, 480))
     bpy.ops.linestyle.add_keyframe()
     jobs.current().wait()
     bpy.ops.linestyle.render()

@@ -132,47 +132,79 @@ def test_extension_registers_headless(addon, scene):
 
 
 class Recorder:
-    """A stand-in for ``UILayout`` that records what a ``draw()`` asks for and checks each name."""
+    """A stand-in for ``UILayout`` that records what a ``draw()`` asks for and checks it against the
+    real API: each method and keyword must be a ``UILayout`` function parameter, each icon one of
+    Blender's, each attribute set a ``UILayout`` property, each property and operator must exist."""
+
+    _FUNCS = bpy.types.UILayout.bl_rna.functions
+    _PROPS = {p.identifier for p in bpy.types.UILayout.bl_rna.properties}
+    _ICONS = set(_FUNCS["label"].parameters["icon"].enum_items.keys())
 
     def __init__(self, log=None):
-        self.log = [] if log is None else log
-        self.enabled = True
-        self.active = True
-        self.alert = False
-        self.use_property_split = False
-        self.use_property_decorate = False
+        object.__setattr__(self, "log", [] if log is None else log)
+
+    def __setattr__(self, name, value):
+        assert name in self._PROPS, f"UILayout has no attribute {name!r}"
+        object.__setattr__(self, name, value)
+
+    def _check(self, method, kw):
+        assert method in self._FUNCS, f"UILayout has no {method}()"
+        params = self._FUNCS[method].parameters
+        for key in kw:
+            assert key in params, f"UILayout.{method}() has no keyword {key!r}"
+        if "icon" in kw:
+            assert kw["icon"] in self._ICONS, f"no icon {kw['icon']!r}"
 
     def _child(self, kind, **kw):
+        self._check(kind, kw)
         self.log.append((kind, kw))
         return Recorder(self.log)
 
-    row = column = box = split = grid_flow = column_flow = lambda self, **kw: self._child(
-        "layout", **kw
-    )
+    def row(self, **kw):
+        return self._child("row", **kw)
+
+    def column(self, **kw):
+        return self._child("column", **kw)
+
+    def box(self, **kw):
+        return self._child("box", **kw)
 
     def prop(self, data, name, **kw):
+        self._check("prop", kw)
         assert name in data.bl_rna.properties, f"{type(data).__name__} has no property {name!r}"
         self.log.append(("prop", {"data": data, "name": name, **kw}))
 
     def operator(self, idname, **kw):
+        self._check("operator", kw)
         module, op = idname.split(".")
         cls = getattr(bpy.types, f"{module.upper()}_OT_{op}", None)
         assert cls is not None, f"operator {idname} is not registered"
-        props = type("OpProps", (), {})()
+        rna = getattr(getattr(bpy.ops, module), op).get_rna_type().properties
+
+        class OpProps:
+            def __setattr__(self, name, value):
+                assert name in rna, f"operator {idname} has no property {name!r}"
+                object.__setattr__(self, name, value)
+
+        props = OpProps()
         self.log.append(("operator", {"idname": idname, "props": props, **kw}))
         return props
 
     def label(self, **kw):
+        self._check("label", kw)
         self.log.append(("label", kw))
 
     def separator(self, **kw):
+        self._check("separator", kw)
         self.log.append(("separator", kw))
 
     def progress(self, **kw):
+        self._check("progress", kw)
         assert 0.0 <= kw.get("factor", 0.0) <= 1.0
         self.log.append(("progress", kw))
 
     def template_list(self, list_type, list_id, data, prop, active_data, active_prop, **kw):
+        self._check("template_list", kw)
         assert hasattr(bpy.types, list_type), list_type
         assert prop in data.bl_rna.properties and active_prop in active_data.bl_rna.properties
         self.log.append(("template_list", {"type": list_type, "prop": prop}))
@@ -320,6 +352,8 @@ def test_add_keyframe_embeds_and_stores_in_the_scene(addon, scene):
     strokes = json.loads(key.strokes_json)
     assert len(strokes) > 3 and all(len(st["points"]) == len(st["thickness"]) for st in strokes)
     assert (key.drawing_width, key.drawing_height) == tuple(model.size)
+    appearance = key.appearance  # learned from the sketch's pen strokes (widths = pressure)
+    assert appearance is not None and appearance["width"] > 0
     assert addon.shot.SESSION.exports == exports  # only the keyframe changed: no re-export
     # A second keyframe, jump to it, delete it.
     scene.frame_set(40)
@@ -377,7 +411,10 @@ def test_render_8_frames_follows_the_mesh(addon, scene, tmp_path):
     from PIL import Image
     from scipy import ndimage
 
-    job = _render(addon, scene, FRAMES_8, write_svg=True, write_usd_curves=True)
+    # The strokes as generated (the appearance restyle is covered by the style test below).
+    job = _render(
+        addon, scene, FRAMES_8, write_svg=True, write_usd_curves=True, use_appearance=False
+    )
     s = scene.linestyle
     assert job.count == 8 and "rendered 8 frames" in s.status
     session = addon.shot.SESSION
@@ -413,6 +450,7 @@ def test_render_8_frames_follows_the_mesh(addon, scene, tmp_path):
     prim = next(p for p in curves.Traverse() if p.GetTypeName() == "BasisCurves")
     assert sorted(prim.GetAttribute("points").GetTimeSamples()) == FRAMES_8
     s.write_svg = s.write_usd_curves = False
+    s.use_appearance = True
 
 
 def _chamfer(a, b):
@@ -445,6 +483,7 @@ def test_keyframe_style_is_used(addon, scene, tmp_path):
         scene.linestyle.output_dir = str(out)
         _render(addon, scene, FRAMES_8)
         renders[name] = {t: _frame(out, t) for t in FRAMES_8}
+        assert addon.ops.last_render_stats["appearance"]  # redrawn in the learned appearance
     seq, model = session.seq, session.model
     wins = {name: 0 for name in styles}
     table = []
@@ -480,6 +519,12 @@ def test_cancel_stops_within_one_frame(addon, scene):
     while job.count < 3 and job.poll() is not None:
         time.sleep(0.005)
     assert job.count >= 3, job.error_text
+    # While it runs, the panels show the progress and a Cancel button instead of Render.
+    for panel in (addon.ui.LINESTYLE_PT_main, addon.ui.LINESTYLE_PT_render):
+        rec = draw(panel)
+        assert "linestyle.cancel" in rec.ops() and "linestyle.render" not in rec.ops()
+        (progress,) = [kw for kind, kw in rec.log if kind == "progress"]
+        assert 0 < progress["factor"] < 1
     assert bpy.ops.linestyle.cancel() == {"FINISHED"}
     job.wait(120)
     assert job.cancelled and job.error is None

@@ -29,7 +29,7 @@ def keyframes_from(settings):
     ls = sdk()
     keys = ls.Keyframes(extrapolate=settings.extrapolation, ease=settings.interpolation == "ease")
     for k in settings.keyframes:
-        keys.add(k.frame, k.code, report=k.report or None)
+        keys.add(k.frame, k.code, report=k.report or None, appearance=k.appearance or None)
     return keys
 
 
@@ -65,6 +65,26 @@ def embed_keyframe(seq, model, t: float, strokes, steps: int, seconds: float):
     return np.asarray(code, dtype=np.float32), report, drawing
 
 
+def learn_appearance(seq, model, t: float, strokes, code) -> dict | None:
+    """The keyframe's stroke appearance (width, taper, dashes, pressure profile) learned from the
+    sketch's pen strokes paired with the model's own drawing at ``t`` (G(g_t, z*)); None when the
+    sketch has nothing to learn from (logged)."""
+    ls = sdk()
+    from linestyle.strokes.appearance import learn_appearance as learn
+
+    g = geometry(seq, model)
+    gt = g.geometry([float(t)])
+    maps = g.maps_batch([float(t)]) if getattr(model, "needs_maps", True) else None
+    generic = model.generate(gt, np.asarray(code, np.float32)[None], maps)[0]
+    try:
+        return learn(
+            list(strokes), np.asarray(generic, np.float32), size=tuple(model.size)
+        ).to_dict()
+    except ls.LineStyleError as exc:
+        log.warning("frame %g: no stroke appearance learned (%s)", t, exc)
+        return None
+
+
 def npr_strokes(seq, t: float, size, families, level: int):
     """The project's NPR lines of frame ``t`` (families at ``level``) as SDK strokes in pixels."""
     ls = sdk()
@@ -94,6 +114,20 @@ def npr_strokes(seq, t: float, size, families, level: int):
     return out
 
 
+def motion(seq, size, t0: float, t1: float):
+    """Motion vectors from frame ``t0`` to ``t1`` at ``size``, cached on the sequence: they depend
+    on the geometry only, so re-rendering after a keyframe change reuses them."""
+    from linestyle.strokes.pipeline import SequenceMotion
+
+    key = ("linestyle_blender.motion", tuple(size))
+    store = seq.cache.get(key)
+    if store is None:
+        store = seq.cache[key] = {"source": SequenceMotion(seq, tuple(size), RENDERER)}
+    if (t0, t1) not in store:
+        store[(t0, t1)] = store["source"](t0, t1)
+    return store[(t0, t1)]
+
+
 def crop_box(seq, model, t: float, frame_size) -> tuple[int, int, int, int]:
     from .gp import frame_crop
 
@@ -113,23 +147,36 @@ def render_frames(
     step: int = 1,
     times=None,
     usd_curves: bool = False,
+    appearance: bool = True,
 ) -> dict:
     """Render every frame (``first`` first), write images/SVGs, emit ``("frame", t, strokes, camera)``.
 
-    Checks ``job`` for cancellation before every frame. With ``usd_curves`` the strokes of every
-    frame are written to ``out_dir/strokes.usda`` (BasisCurves under the camera) at the end.
-    Returns timings.
+    With ``appearance`` and keyframes that carry a learned stroke appearance, every frame's strokes
+    are redrawn in it (:class:`linestyle.strokes.pipeline.RenderStrokes` with ``style="keyframe"``:
+    strokes tracked with the shot's motion vectors, in time order; the first frame is previewed
+    on its own, then the sequence runs in order). Checks ``job`` for cancellation before every
+    frame. With ``usd_curves`` the strokes of every frame are written to ``out_dir/strokes.usda``
+    (BasisCurves under the camera) at the end. Returns timings.
     """
     ls = sdk()
     from linestyle.imaging import atomic_write, write_drawing
     from linestyle.render import frame_filename
     from linestyle.strokes import render_svg, vectorise
+    from linestyle.strokes.appearance import AppearanceStyler, appearances_of
+    from linestyle.strokes.render import rasterise
 
     size = tuple(model.size)
+    apps = appearances_of(keys) if (appearance and keys is not None) else {}
     times = list(seq.time_codes if times is None else times)
     first = seq.check_time(float(first)) if first in times else times[0]
     order = [[first], [t for t in times if t != first]]
-    stats = {"first_frame_s": None, "frames": 0, "vectorise_s": 0.0, "write_s": 0.0}
+    stats = {
+        "first_frame_s": None,
+        "frames": 0,
+        "vectorise_s": 0.0,
+        "write_s": 0.0,
+        "appearance": bool(apps),
+    }
     t0 = time.perf_counter()
     strokes_of: dict[int, list] = {}
     all_strokes: dict[float, list] = {}
@@ -139,15 +186,23 @@ def render_frames(
         if not chunk:
             continue
         job.check()
-        for t, drawing in ls.render(
-            seq, model, keys, times=chunk, step=step, renderer=RENDERER, batch=1
-        ):
+        frames = ls.render(seq, model, keys, times=chunk, step=step, renderer=RENDERER, batch=1)
+        styler = None
+        if apps:
+            styler = AppearanceStyler(apps, size, extrapolate=keys.extrapolate, ease=keys.ease)
+        previous = None
+        for t, drawing in frames:
             job.check()  # a frame finished after Cancel is dropped
             cam = seq.frame(t).camera
             x0, y0, x1, y1 = crop_box(seq, model, t, frame_size)
             t1 = time.perf_counter()
             strokes = None
-            if vectors or svg or usd_curves:
+            if styler is not None:
+                mv = motion(seq, size, previous, float(t)) if previous is not None else None
+                previous = float(t)
+                strokes = styler.drawing(drawing, mv, float(t))
+                drawing = rasterise(strokes, size, styler.darkness)
+            elif vectors or svg or usd_curves:
                 key = id(drawing)
                 strokes = strokes_of.get(key)
                 if strokes is None:

@@ -219,11 +219,13 @@ class LINESTYLE_OT_add_keyframe(_Base, bpy.types.Operator):
                 seq, model, frame, strokes, p.embed_steps, p.embed_seconds
             )
             result["seconds"] = report.seconds
-            job.emit(("keyframe", float(frame), code, report.as_dict(), strokes))
+            job.check()
+            appearance = engine.learn_appearance(seq, model, frame, strokes, code)
+            job.emit(("keyframe", float(frame), code, report.as_dict(), strokes, appearance))
 
         def apply(event):
-            _, t, code, report, strokes_ = event
-            store_keyframe(scene, t, code, report, strokes_, model)
+            _, t, code, report, strokes_, appearance = event
+            store_keyframe(scene, t, code, report, strokes_, model, appearance)
 
         def done(job):
             if job.error is not None:
@@ -240,7 +242,7 @@ class LINESTYLE_OT_add_keyframe(_Base, bpy.types.Operator):
         return {"FINISHED"}
 
 
-def store_keyframe(scene, t, code, report, strokes, model) -> int:
+def store_keyframe(scene, t, code, report, strokes, model, appearance=None) -> int:
     """Add (or replace) the keyframe at ``t`` in the scene; return its index."""
     from linestyle.render import model_fingerprint
 
@@ -258,6 +260,7 @@ def store_keyframe(scene, t, code, report, strokes, model) -> int:
     item.report_json = json.dumps(report, default=float)
     item.set_strokes(strokes, model.size)
     item.model_fingerprint = model_fingerprint(model)
+    item.appearance_json = json.dumps(appearance) if appearance else ""
     # Keep the list ordered by frame.
     order = sorted(range(len(s.keyframes)), key=lambda i: s.keyframes[i].frame)
     for target, source in enumerate(order):
@@ -350,6 +353,7 @@ class LINESTYLE_OT_write_sidecar(_Base, bpy.types.Operator):
                 drawing=str(drawing),
                 drawing_hash=ls.keyframes.file_sha256(drawing),
                 report=k.report or None,
+                appearance=k.appearance,
             )
         path = save_keyframes(
             folder / "shot.usda",
@@ -433,6 +437,7 @@ class LINESTYLE_OT_render(_Base, bpy.types.Operator):
             vectors=s.write_gp,
             step=s.step,
             usd_curves=s.write_usd_curves,
+            appearance=s.use_appearance,
             times=times,
         )
         started = time.perf_counter()

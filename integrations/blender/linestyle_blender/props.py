@@ -33,6 +33,10 @@ class LINESTYLE_Keyframe(bpy.types.PropertyGroup):
     drawing_height: bpy.props.IntProperty(name="Drawing height", default=256)
     report_json: bpy.props.StringProperty(name="Embedding report", description="JSON")
     model_fingerprint: bpy.props.StringProperty(name="Model", description="Bundle fingerprint")
+    appearance_json: bpy.props.StringProperty(
+        name="Stroke appearance",
+        description="Width, taper, dashes and pressure profile learned from the drawing (JSON)",
+    )
 
     @property
     def code(self) -> np.ndarray:
@@ -72,6 +76,10 @@ class LINESTYLE_Keyframe(bpy.types.PropertyGroup):
     def report(self) -> dict:
         return json.loads(self.report_json) if self.report_json else {}
 
+    @property
+    def appearance(self) -> dict | None:
+        return json.loads(self.appearance_json) if self.appearance_json else None
+
 
 class LINESTYLE_Settings(bpy.types.PropertyGroup):
     keyframes: bpy.props.CollectionProperty(type=LINESTYLE_Keyframe)
@@ -96,6 +104,12 @@ class LINESTYLE_Settings(bpy.types.PropertyGroup):
         name="USD curves",
         description="Write strokes.usda: the strokes of every frame as time-sampled BasisCurves",
         default=False,
+    )
+    use_appearance: bpy.props.BoolProperty(
+        name="Keyframe appearance",
+        description="Redraw every frame's strokes in the appearance (width, taper, dashes, pen "
+        "pressure) learned from the keyframe drawings; off: the strokes as generated",
+        default=True,
     )
     step: bpy.props.IntProperty(
         name="Step", description="Render on ones (1), twos (2) …", default=1, min=1, max=8

@@ -17,6 +17,8 @@ class LINESTYLE_UL_keyframes(bpy.types.UIList):
         report = item.report
         if report:
             row.label(text=f"loss {report.get('final_loss', 0):.4f}")
+        if item.appearance_json:
+            row.label(text="", icon="STROKE")
         op = row.operator("linestyle.keyframe_jump", text="", icon="TIME")
         op.index = index
         op = row.operator("linestyle.keyframe_delete", text="", icon="X")
@@ -122,7 +124,9 @@ class LINESTYLE_PT_render(_Panel, bpy.types.Panel):
         row.prop(s, "write_gp", toggle=True)
         row.prop(s, "write_svg", toggle=True)
         row.prop(s, "write_usd_curves", toggle=True)
-        layout.prop(s, "step")
+        row = layout.row()
+        row.prop(s, "use_appearance")
+        row.prop(s, "step")
         if jobs.is_running():
             row = layout.row()
             row.progress(factor=s.progress / 100.0, text=s.status)
