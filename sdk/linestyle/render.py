@@ -105,6 +105,29 @@ class GeometryCache:
     def maps_batch(self, times: SequenceABC[float]) -> np.ndarray:
         return np.stack([self.maps(t) for t in times])
 
+    def tiled_drawing(
+        self, t: float, z: np.ndarray, stats: RenderStats | None = None
+    ) -> np.ndarray:
+        """The drawing of a working frame larger than the model, tile by tile (g per tile cached)."""
+        from .delivery import crop_tiles, generate_tiled, tile_origins
+
+        t0 = _time.perf_counter()
+        maps = self.maps(t)
+        t1 = _time.perf_counter()
+        key = ("tiles", t)
+        g = self._g.get(key)
+        if g is None and getattr(self.model, "uses_geometry", True):
+            tile = int(self.model.resolution)
+            origins = tile_origins((maps.shape[2], maps.shape[1]), tile)
+            g = self._g[key] = self.model.encode_geometry(crop_tiles(maps, origins, tile))
+        t2 = _time.perf_counter()
+        out = generate_tiled(self.model, maps, z, g_tiles=g)
+        if stats is not None:
+            stats.maps += t1 - t0
+            stats.geonet += t2 - t1
+            stats.generate += _time.perf_counter() - t2
+        return out
+
 
 def frame_filename(t: float, prefix: str = "frame", ext: str = "png") -> str:
     """``frame.0012.png`` for integer time codes, ``frame.0012.500.png`` for fractional ones."""
@@ -186,33 +209,51 @@ def render(
     model : a :class:`linestyle.Model` (``linestyle.load_model()``).
     keyframes : :class:`linestyle.Keyframes` or ``{time: z}``; default the shot's sidecar, else the
         bundle's default style preset (or ``style``).
-    size : (width, height); default the model's resolution.
+    size : (width, height), any aspect up to 4096 a side; default the model's resolution. Other
+        sizes work at the model's pixel density (tiled) and are drawn at ``size`` from the
+        vectorised strokes snapped to the mesh's lines (:mod:`linestyle.delivery`).
     times : time codes to render (default all); ``step=2`` renders on twos — each drawing is held for
         two frames, as hand animation often is.
     batch : frames per ONNX Runtime call.
     on_frame : called as ``on_frame(t, drawing, stats)`` after each frame (progress for integrators).
     """
-    size = tuple(size or model.size)
+    from .delivery import check_size, deliver, working_size
+
+    size = check_size(tuple(size or model.size))
+    # Any size: the model works at its own pixel density (the working size, tiled) and the frame is
+    # drawn at ``size`` from the vectorised strokes, snapped to the mesh's lines (linestyle.delivery).
+    work = working_size(size, model.size)
+    tiled = work != tuple(model.size)
     keys = resolve_keyframes(seq, model, keyframes, style)
     keys.check_z_dim(model.z_dim, str(model.path))
     keys.check_shot(seq)
     times = list(seq.time_codes if times is None else [seq.check_time(t) for t in times])
     holds = hold_times(seq, times, step)
     drawn_times = sorted(set(holds.values()))
-    cache = GeometryCache.of(seq, model, size, renderer)
+    cache = GeometryCache.of(seq, model, work, renderer)
     stats = stats if stats is not None else RenderStats()
     drawn: dict[float, np.ndarray] = {}
     pending = list(times)
     for start in range(0, len(drawn_times), batch):
         chunk = drawn_times[start : start + batch]
-        g = cache.geometry(chunk, stats)
         z = keys.codes_at(chunk)
-        t0 = _time.perf_counter()
-        maps = cache.maps_batch(chunk) if getattr(model, "needs_maps", True) else None
-        out = model.generate(g, z, maps)
-        stats.generate += _time.perf_counter() - t0
+        if tiled:
+            out = [cache.tiled_drawing(t, zt, stats) for t, zt in zip(chunk, z, strict=True)]
+        else:
+            g = cache.geometry(chunk, stats)
+            t0 = _time.perf_counter()
+            maps = cache.maps_batch(chunk) if getattr(model, "needs_maps", True) else None
+            out = model.generate(g, z, maps)
+            stats.generate += _time.perf_counter() - t0
         for t, d in zip(chunk, out, strict=True):
-            drawn[t] = np.asarray(d, dtype=np.float32)
+            d = np.asarray(d, dtype=np.float32)
+            if tuple(size) != tuple(model.size):
+                t0 = _time.perf_counter()
+                d = deliver(d, size, seq, t, renderer, stats=stats.extra)
+                stats.extra["deliver_s"] = stats.extra.get("deliver_s", 0.0) + (
+                    _time.perf_counter() - t0
+                )
+            drawn[t] = d
         # Yield every frame whose hold frame is ready, in order.
         while pending and holds[pending[0]] in drawn:
             t = pending.pop(0)

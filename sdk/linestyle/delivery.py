@@ -1,0 +1,249 @@
+"""Delivery frames at any size and aspect from a model trained at one square resolution.
+
+The learned model works at its bundle's resolution ``R`` (256²). A delivery frame of ``W × H`` is made
+in three steps:
+
+1. **Working resolution** (:func:`working_size`): the frame scaled so that its *short side* is ``R`` —
+   a subject framed to fill the frame's height, as the training shots' characters fill theirs, is
+   seen at the pixel density the model was trained at, whatever the aspect (384×256 stays 384×256;
+   1920×1080 works at 455×256). The maps are made at that size through the shot camera with USD's
+   film fit, with the shot-wide normalisation (DESIGN §4).
+2. **Tiles** (:func:`tile_origins`, :func:`generate_tiled`): the model runs on ``R × R`` tiles of the
+   working maps that overlap by :data:`OVERLAP` px (more than the generator's effective receptive
+   field near a seam); tiles are cross-faded with linear ramps over the overlap. A square working
+   frame is a single tile — exactly the model's own output.
+3. **Delivery** (:func:`deliver`): the working drawing is vectorised (the model selects the lines)
+   and its strokes are scaled to ``W × H``, each point snapped to the nearest line computed from the
+   mesh *at delivery resolution* (:func:`linestyle.npr.extract`: contours, suggestive contours,
+   ridges, valleys, apparent ridges, creases — the geometry places them) within
+   :data:`SNAP_RADIUS` working pixels, then drawn anti-aliased by the stroke renderer
+   (:func:`linestyle.strokes.render.rasterise`) with the pen width the model drew in its own pixels.
+   No upscaled blur.
+
+Keyframe drawings go through the same transform (:func:`embedding_tile`): conformed to the working
+size with the camera's fit rule, then the ``R × R`` tile holding the most ink is embedded.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = [
+    "MAX_SIZE",
+    "OVERLAP",
+    "SNAP_RADIUS",
+    "check_size",
+    "deliver",
+    "embedding_tile",
+    "generate_tiled",
+    "snap_points",
+    "tile_origins",
+    "working_size",
+]
+
+MAX_SIZE = 4096  # px on a side
+OVERLAP = 64  # px of the working frame shared by neighbouring tiles
+SNAP_RADIUS = 1.5  # working px: how far a stroke point may move onto a mesh line
+SNAP_FAMILIES = ("contours", "suggestive", "ridges", "valleys", "apparent", "creases")
+
+
+def check_size(size: tuple[int, int], where: str = "") -> tuple[int, int]:
+    from .errors import ConfigError
+
+    width, height = (int(v) for v in size)
+    if not (16 <= width <= MAX_SIZE and 16 <= height <= MAX_SIZE):
+        raise ConfigError(
+            f"{where}size {width}x{height} is outside 16..{MAX_SIZE} pixels a side; pick a size in "
+            "that range (e.g. --size 1920x1080)"
+        )
+    return width, height
+
+
+def working_size(size: tuple[int, int], model_size: tuple[int, int]) -> tuple[int, int]:
+    """The frame at the model's pixel density: its short side at the model's resolution."""
+    width, height = (int(v) for v in size)
+    res = int(min(model_size))
+    scale = res / min(width, height)
+    return max(res, int(round(width * scale))), max(res, int(round(height * scale)))
+
+
+def tile_origins(work: tuple[int, int], tile: int, overlap: int = OVERLAP) -> list[tuple[int, int]]:
+    """Top-left corners (x, y) of ``tile²`` tiles covering ``work`` with at least ``overlap`` px
+    shared by neighbours (evenly spread, the last tile flush with the far edge)."""
+
+    def axis(n: int) -> list[int]:
+        if n <= tile:
+            return [0]
+        count = math.ceil((n - overlap) / (tile - overlap))
+        return [int(round(i * (n - tile) / (count - 1))) for i in range(count)]
+
+    return [(x, y) for y in axis(work[1]) for x in axis(work[0])]
+
+
+def _ramp(n: int, lo_overlap: int, hi_overlap: int) -> np.ndarray:
+    w = np.ones(n, np.float32)
+    if lo_overlap > 0:
+        w[:lo_overlap] = (np.arange(lo_overlap) + 0.5) / lo_overlap
+    if hi_overlap > 0:
+        w[n - hi_overlap :] = np.minimum(
+            w[n - hi_overlap :], (np.arange(hi_overlap)[::-1] + 0.5) / hi_overlap
+        )
+    return w
+
+
+def tile_weights(origins, work: tuple[int, int], tile: int) -> list[np.ndarray]:
+    """Cross-fade weights (tile, tile) of each tile; they sum to 1 over the working frame."""
+    width, height = work
+    xs = sorted({x for x, _ in origins})
+    ys = sorted({y for _, y in origins})
+
+    def overlaps(values, start):
+        i = values.index(start)
+        lo = values[i - 1] + tile - start if i > 0 else 0
+        hi = start + tile - values[i + 1] if i + 1 < len(values) else 0
+        return max(lo, 0), max(hi, 0)
+
+    raw = []
+    for x, y in origins:
+        wx = _ramp(tile, *overlaps(xs, x))
+        wy = _ramp(tile, *overlaps(ys, y))
+        raw.append(wy[:, None] * wx[None, :])
+    total = np.zeros((height, width), np.float32)
+    for (x, y), w in zip(origins, raw, strict=True):
+        total[y : y + tile, x : x + tile] += w
+    return [w / total[y : y + tile, x : x + tile] for (x, y), w in zip(origins, raw, strict=True)]
+
+
+def crop_tiles(maps: np.ndarray, origins, tile: int) -> np.ndarray:
+    """(T, C, tile, tile) crops of (C, h, w) maps."""
+    return np.stack([maps[:, y : y + tile, x : x + tile] for x, y in origins])
+
+
+def blend_tiles(drawings: np.ndarray, origins, weights, work: tuple[int, int]) -> np.ndarray:
+    width, height = work
+    tile = drawings.shape[-1]
+    out = np.zeros((height, width), np.float32)
+    for d, (x, y), w in zip(drawings, origins, weights, strict=True):
+        out[y : y + tile, x : x + tile] += d * w
+    return out
+
+
+def generate_tiled(model, maps: np.ndarray, z: np.ndarray, g_tiles=None) -> np.ndarray:
+    """One drawing ``(h, w)`` of working-size maps ``(6, h, w)`` with code ``z``, tile by tile."""
+    tile = int(model.resolution)
+    work = (maps.shape[2], maps.shape[1])
+    origins = tile_origins(work, tile)
+    crops = crop_tiles(maps, origins, tile)
+    if g_tiles is None and getattr(model, "uses_geometry", True):
+        g_tiles = model.encode_geometry(crops)
+    zz = np.repeat(np.asarray(z, np.float32)[None], len(origins), 0)
+    out = model.generate(g_tiles, zz, crops if getattr(model, "needs_maps", True) else None)
+    out = np.asarray(out, np.float32).reshape(len(origins), tile, tile)
+    return blend_tiles(out, origins, tile_weights(origins, work, tile), work)
+
+
+def embedding_tile(
+    drawing: np.ndarray, maps: np.ndarray, tile: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The ``tile²`` window of a working-size keyframe (drawing (h, w), maps (6, h, w)) holding the
+    most ink — what the fixed-size embedding graph sees."""
+    h, w = drawing.shape
+    if (h, w) == (tile, tile):
+        return drawing, maps
+    origins = tile_origins((w, h), tile, overlap=tile // 2)
+    ink = [float(drawing[y : y + tile, x : x + tile].sum()) for x, y in origins]
+    x, y = origins[int(np.argmax(ink))]
+    return drawing[y : y + tile, x : x + tile], maps[:, y : y + tile, x : x + tile]
+
+
+# -- delivery size -----------------------------------------------------------------------------
+
+
+def _densify(lines) -> np.ndarray:
+    """Points every ≤ 1 px along a LineSet's polylines, (k, 2)."""
+    start, end, _ = lines.segments()
+    if not len(start):
+        return np.zeros((0, 2))
+    length = np.linalg.norm(end - start, axis=1)
+    n = np.maximum(1, np.ceil(length).astype(np.int64))
+    seg = np.repeat(np.arange(len(start)), n)
+    first = np.concatenate([[0], np.cumsum(n)[:-1]])
+    u = (np.arange(int(n.sum())) - first[seg] + 0.5) / n[seg]
+    return start[seg] + u[:, None] * (end[seg] - start[seg])
+
+
+def snap_points(
+    points: np.ndarray, targets: np.ndarray, radius: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Move each point onto its nearest target within ``radius``; (points, snapped mask)."""
+    if not len(targets) or not len(points):
+        return points, np.zeros(len(points), bool)
+    from scipy.spatial import cKDTree
+
+    dist, idx = cKDTree(targets).query(points, distance_upper_bound=radius)
+    hit = np.isfinite(dist)
+    out = points.copy()
+    out[hit] = targets[idx[hit]]
+    return out, hit
+
+
+def mesh_lines(seq, t: float, size: tuple[int, int], renderer: str = "auto"):
+    """The visible lines computed from the mesh at delivery ``size`` (level 0 of every family)."""
+    from . import npr
+
+    lines = npr.extract(seq, t, size, lines=SNAP_FAMILIES, renderer=renderer)
+    return lines.select({f: 0 for f in lines.families})
+
+
+def deliver(
+    drawing: np.ndarray,
+    size: tuple[int, int],
+    seq=None,
+    t: float | None = None,
+    renderer: str = "auto",
+    threshold: float = 0.5,
+    stats: dict | None = None,
+) -> np.ndarray:
+    """The working-size ``drawing`` redrawn at delivery ``size`` from its vectorised strokes,
+    snapped to the mesh's lines at ``size`` when ``seq`` and ``t`` are given: (H, W) float32."""
+    import time
+
+    from .errors import DrawingError
+    from .strokes.bspline import Stroke
+    from .strokes.render import rasterise
+    from .strokes.vectorise import vectorise
+
+    width, height = size
+    h, w = drawing.shape
+    t0 = time.perf_counter()
+    try:
+        strokes = vectorise(drawing, threshold=threshold)
+    except DrawingError:  # a blank frame stays blank
+        return np.zeros((height, width), np.float32)
+    t1 = time.perf_counter()
+    scale = np.array([width / w, height / h])
+    targets = np.zeros((0, 2))
+    if seq is not None and t is not None:
+        targets = _densify(mesh_lines(seq, t, size, renderer))
+    t2 = time.perf_counter()
+    out = []
+    snapped = total = 0
+    radius = SNAP_RADIUS * float(scale.max())
+    for s in strokes:
+        pts = (s.points + 0.0) * scale  # pixel-centre coordinates scale with the frame
+        pts, hit = snap_points(pts, targets, radius)
+        snapped += int(hit.sum())
+        total += len(hit)
+        # the pen width the model drew, in pixels (a 1-2 px line stays 1-2 px at delivery size)
+        thickness = np.clip(np.asarray(s.thickness, np.float64), 1.0, None)
+        out.append(Stroke(pts, thickness, s.id, s.family))
+    image = rasterise(out, size)
+    if stats is not None:
+        stats["vectorise_s"] = stats.get("vectorise_s", 0.0) + (t1 - t0)
+        stats["mesh_lines_s"] = stats.get("mesh_lines_s", 0.0) + (t2 - t1)
+        stats["draw_s"] = stats.get("draw_s", 0.0) + (time.perf_counter() - t2)
+        stats["snapped"] = stats.get("snapped", 0) + snapped
+        stats["points"] = stats.get("points", 0) + total
+    return image
