@@ -20,8 +20,9 @@ in three steps:
    (:func:`linestyle.strokes.render.rasterise`) with the pen width the model drew in its own pixels.
    No upscaled blur.
 
-Keyframe drawings go through the same transform (:func:`embedding_tile`): conformed to the working
-size with the camera's fit rule, then the ``R × R`` tile holding the most ink is embedded.
+Keyframe drawings go through the same transform: conformed to the working
+size with the camera's fit rule, then the ``R × R`` tile holding the most ink is embedded
+(:func:`keyframe_inputs`).
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ __all__ = [
     "SNAP_RADIUS",
     "check_size",
     "deliver",
-    "embedding_tile",
+    "keyframe_inputs",
     "generate_tiled",
     "snap_points",
     "tile_origins",
@@ -45,7 +46,7 @@ __all__ = [
 
 MAX_SIZE = 4096  # px on a side
 OVERLAP = 64  # px of the working frame shared by neighbouring tiles
-SNAP_RADIUS = 1.5  # working px: how far a stroke point may move onto a mesh line
+SNAP_RADIUS = 2.0  # working px: how far a stroke point may move onto a mesh line
 SNAP_FAMILIES = ("contours", "suggestive", "ridges", "valleys", "apparent", "creases")
 
 
@@ -144,18 +145,30 @@ def generate_tiled(model, maps: np.ndarray, z: np.ndarray, g_tiles=None) -> np.n
     return blend_tiles(out, origins, tile_weights(origins, work, tile), work)
 
 
-def embedding_tile(
-    drawing: np.ndarray, maps: np.ndarray, tile: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """The ``tile²`` window of a working-size keyframe (drawing (h, w), maps (6, h, w)) holding the
-    most ink — what the fixed-size embedding graph sees."""
+def keyframe_inputs(drawing: np.ndarray, maps, tile: int):
+    """The embedding inputs of a working-size keyframe: the ``tile²`` drawing window with the most
+    ink and the matching :class:`~linestyle.maps.GeometryMaps` window (the frame's own maps when it
+    is already the model's size)."""
+    import dataclasses
+
+    data = maps.data if hasattr(maps, "data") else np.asarray(maps)
     h, w = drawing.shape
     if (h, w) == (tile, tile):
         return drawing, maps
     origins = tile_origins((w, h), tile, overlap=tile // 2)
     ink = [float(drawing[y : y + tile, x : x + tile].sum()) for x, y in origins]
     x, y = origins[int(np.argmax(ink))]
-    return drawing[y : y + tile, x : x + tile], maps[:, y : y + tile, x : x + tile]
+    window = drawing[y : y + tile, x : x + tile]
+    if not hasattr(maps, "data"):
+        return window, data[:, y : y + tile, x : x + tile]
+    cropped = dataclasses.replace(
+        maps,
+        data=np.ascontiguousarray(data[:, y : y + tile, x : x + tile]),
+        mask=maps.mask[y : y + tile, x : x + tile],
+        size=(tile, tile),
+        visibility=None,
+    )
+    return window, cropped
 
 
 # -- delivery size -----------------------------------------------------------------------------
@@ -224,16 +237,23 @@ def deliver(
         return np.zeros((height, width), np.float32)
     t1 = time.perf_counter()
     scale = np.array([width / w, height / h])
-    targets = np.zeros((0, 2))
+    groups = []  # silhouettes first: a point near one goes there, not onto an inner line
     if seq is not None and t is not None:
-        targets = _densify(mesh_lines(seq, t, size, renderer))
+        lines = mesh_lines(seq, t, size, renderer)
+        outer = [f for f in ("contours", "boundaries") if f in lines.families]
+        inner = [f for f in lines.families if f not in outer]
+        groups = [_densify(lines.of(fams)) for fams in (outer, inner) if fams]
     t2 = time.perf_counter()
     out = []
     snapped = total = 0
     radius = SNAP_RADIUS * float(scale.max())
     for s in strokes:
         pts = (s.points + 0.0) * scale  # pixel-centre coordinates scale with the frame
-        pts, hit = snap_points(pts, targets, radius)
+        hit = np.zeros(len(pts), bool)
+        for targets in groups:
+            moved, more = snap_points(pts[~hit], targets, radius)
+            pts[~hit] = moved
+            hit[~hit] = more
         snapped += int(hit.sum())
         total += len(hit)
         # the pen width the model drew, in pixels (a 1-2 px line stays 1-2 px at delivery size)

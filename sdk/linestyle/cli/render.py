@@ -46,6 +46,7 @@ def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path |
 
     import numpy as np
 
+    from ..delivery import keyframe_inputs, working_size
     from ..imaging import atomic_write
     from ..keyframes import Keyframes
     from ..maps import MapMaker
@@ -53,6 +54,10 @@ def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path |
 
     keys = Keyframes()
     maker = None
+    # keyframes are embedded at the model's pixel density: the frame at the working size, its
+    # model-sized window with the most ink (linestyle.delivery)
+    work = working_size(size, model.size)
+    res = int(model.resolution)
     for t, path in pairs:
         t = seq.check_time(t)
         if not Path(path).is_file():
@@ -67,9 +72,8 @@ def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path |
         else:
             from ..imaging import read_drawing
 
-            maker = maker or MapMaker(seq, size, renderer=renderer)
-            maps = maker.maps(t)
-            drawing = read_drawing(path, size=size)
+            maker = maker or MapMaker(seq, work, renderer=renderer)
+            drawing, maps = keyframe_inputs(read_drawing(path, size=work), maker.maps(t), res)
             z, rep = model.embed(drawing, maps)
             if report is not None:
                 report(t, path, rep)
@@ -83,9 +87,9 @@ def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path |
             from ..embed import keyframe_appearance
             from ..imaging import read_drawing
 
-            maker = maker or MapMaker(seq, size, renderer=renderer)
-            maps = maps if maps is not None else maker.maps(t)
-            drawing = drawing if drawing is not None else read_drawing(path, size=size)
+            maker = maker or MapMaker(seq, work, renderer=renderer)
+            if maps is None or drawing is None:
+                drawing, maps = keyframe_inputs(read_drawing(path, size=work), maker.maps(t), res)
             app = keyframe_appearance(model, drawing, maps, z)
             appearance = app.to_dict()
             log.info("%s: stroke appearance %s", path, app.summary())
