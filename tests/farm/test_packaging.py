@@ -36,7 +36,7 @@ def _floors() -> dict[str, str]:
     for dep in (
         PYPROJECT["project"]["dependencies"] + PYPROJECT["project"]["optional-dependencies"]["usd"]
     ):
-        m = re.match(r"^([A-Za-z0-9_.-]+)>=([0-9.]+)", dep)
+        m = re.match(r"^([A-Za-z0-9_.-]+)(?:>=|==)([0-9.]+)", dep)
         assert m, f"{dep}: every runtime dependency needs a floor"
         out[m.group(1).lower()] = m.group(2)
     return out

@@ -382,12 +382,10 @@ def read_strokes(path: str | Path, threshold: float = 0.5) -> tuple[list[Stroke]
     """
     path = Path(path)
     if path.suffix.lower() == ".svg":
-        import xml.etree.ElementTree as ET
-
-        from .svgio import read_svg_strokes
+        from .svgio import read_svg_strokes, svg_size
 
         strokes = read_svg_strokes(path)
-        size = _svg_size(ET.parse(path).getroot(), strokes, path)
+        size = svg_size(path, strokes)
         if not strokes:
             raise DrawingError(f"{path}: the SVG has no stroked lines to restyle")
         return strokes, size
@@ -399,34 +397,6 @@ def read_strokes(path: str | Path, threshold: float = 0.5) -> tuple[list[Stroke]
     except DrawingError as exc:
         raise DrawingError(f"{path}: {exc}") from None
     return strokes, (ink.shape[1], ink.shape[0])
-
-
-def _svg_size(root, strokes: Sequence[Stroke], path=None) -> tuple[int, int]:
-    """The canvas of an SVG drawing: its viewBox, else width/height, else the strokes' extent —
-    checked finite, positive and within ``svgio.MAX_SVG_SIDE`` (StrokeError otherwise)."""
-    from .svgio import check_svg_size
-
-    box = root.get("viewBox")
-    if box:
-        try:
-            vals = [float(v) for v in box.replace(",", " ").split()]
-        except ValueError:
-            vals = []
-        if len(vals) == 4 and vals[2] > 0 and vals[3] > 0:
-            if not all(np.isfinite(vals)):
-                raise StrokeError(f"{path}: SVG viewBox {box!r} is not finite; fix it")
-            return check_svg_size(vals[0] + vals[2], vals[1] + vals[3], path)
-    try:
-        w = float(str(root.get("width", "")).rstrip("px"))
-        h = float(str(root.get("height", "")).rstrip("px"))
-    except ValueError:
-        pass
-    else:
-        return check_svg_size(w, h, path)
-    if strokes:
-        hi = np.max([s.points.max(axis=0) + s.thickness.max() for s in strokes], axis=0)
-        return check_svg_size(float(hi[0]) + 1, float(hi[1]) + 1, path)
-    return 256, 256
 
 
 class RenderStrokes:

@@ -1,10 +1,10 @@
 """Reading strokes from SVG files, and the trace sheet an artist draws a new style on.
 
-:func:`read_svg_strokes` flattens every stroked ``<path>``, ``<polyline>``, ``<polygon>`` and
-``<line>`` of an SVG file into a :class:`~linestyle.strokes.Stroke` in the document's user units
-(the viewBox): path commands M L H V C S Q T A Z (absolute and relative), ``transform`` on any
-element or group (matrix, translate, scale, rotate, skewX, skewY), ``stroke-width`` from attributes
-or ``style`` (scaled by the transform). A path with several sub-paths gives several strokes.
+:func:`read_svg_strokes` flattens every stroked shape of an SVG file (parsed by ``svgelements``:
+``<style>`` classes, all path commands, basic shapes, ``<use>``, transforms, units) into a
+:class:`~linestyle.strokes.Stroke`, in CSS pixels (96/in) by default; ``stroke-width`` is scaled
+by the transforms. A path with several sub-paths gives several strokes. Files declaring XML
+entities are refused (XXE, entity expansion).
 Limitations: a shape that is only *filled* (the outlines some brush tools produce) has no
 centreline and is skipped with a warning; per-point width is not read (SVG has none).
 
@@ -30,191 +30,29 @@ from ..errors import StrokeError
 from .bspline import Stroke
 from .styleset import StyleSet
 
-__all__ = ["read_svg_strokes", "read_trace_sheet", "trace_sheet"]
+__all__ = [
+    "MAX_SVG_BYTES",
+    "MAX_SVG_SIDE",
+    "check_svg_size",
+    "read_svg_strokes",
+    "read_trace_sheet",
+    "svg_size",
+    "trace_sheet",
+]
 
 log = logging.getLogger(__name__)
 SVG_NS = "http://www.w3.org/2000/svg"
 _CURVE_STEPS = 16
-_NUM = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
-_CMD = re.compile(r"([MmLlHhVvCcSsQqTtAaZz])([^MmLlHhVvCcSsQqTtAaZz]*)")
 
 
 def _tag(el: ET.Element) -> str:
     return el.tag.rsplit("}", 1)[-1]
 
 
-def _parse_transform(text: str | None) -> np.ndarray:
-    m = np.eye(3)
-    if not text:
-        return m
-    for name, args in re.findall(r"(\w+)\s*\(([^)]*)\)", text):
-        v = [float(x) for x in _NUM.findall(args)]
-        t = np.eye(3)
-        if name == "matrix" and len(v) == 6:
-            t[:2] = [[v[0], v[2], v[4]], [v[1], v[3], v[5]]]
-        elif name == "translate" and v:
-            t[:2, 2] = [v[0], v[1] if len(v) > 1 else 0.0]
-        elif name == "scale" and v:
-            t[0, 0], t[1, 1] = v[0], v[1] if len(v) > 1 else v[0]
-        elif name == "rotate" and v:
-            a = math.radians(v[0])
-            r = np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
-            if len(v) == 3:
-                c1, c2 = np.eye(3), np.eye(3)
-                c1[:2, 2], c2[:2, 2] = [v[1], v[2]], [-v[1], -v[2]]
-                r = c1 @ r @ c2
-            t = r
-        elif name == "skewX" and v:
-            t[0, 1] = math.tan(math.radians(v[0]))
-        elif name == "skewY" and v:
-            t[1, 0] = math.tan(math.radians(v[0]))
-        m = m @ t
-    return m
-
-
-def _style(el: ET.Element, inherited: dict) -> dict:
-    style = dict(inherited)
-    for key in ("stroke", "stroke-width", "fill", "display", "visibility"):
-        if el.get(key) is not None:
-            style[key] = el.get(key).strip()
-    for item in (el.get("style") or "").split(";"):
-        if ":" in item:
-            k, v = item.split(":", 1)
-            style[k.strip()] = v.strip()
-    return style
-
-
-def _arc(p0, rx, ry, phi, large, sweep, p1) -> list[np.ndarray]:
-    """Points of an SVG elliptical arc (endpoint parameterisation, SVG 1.1 F.6.5)."""
-    if rx == 0 or ry == 0 or np.allclose(p0, p1):
-        return [p1]
-    rx, ry = abs(rx), abs(ry)
-    c, s = math.cos(math.radians(phi)), math.sin(math.radians(phi))
-    dx, dy = (p0 - p1) / 2
-    x1, y1 = c * dx + s * dy, -s * dx + c * dy
-    lam = (x1 / rx) ** 2 + (y1 / ry) ** 2
-    if lam > 1:
-        rx, ry = rx * math.sqrt(lam), ry * math.sqrt(lam)
-    num = rx**2 * ry**2 - rx**2 * y1**2 - ry**2 * x1**2
-    den = rx**2 * y1**2 + ry**2 * x1**2
-    coef = math.sqrt(max(num / den, 0.0)) * (-1 if large == sweep else 1)
-    cx1, cy1 = coef * rx * y1 / ry, -coef * ry * x1 / rx
-    cx = c * cx1 - s * cy1 + (p0[0] + p1[0]) / 2
-    cy = s * cx1 + c * cy1 + (p0[1] + p1[1]) / 2
-    a0 = math.atan2((y1 - cy1) / ry, (x1 - cx1) / rx)
-    a1 = math.atan2((-y1 - cy1) / ry, (-x1 - cx1) / rx)
-    da = a1 - a0
-    if sweep and da < 0:
-        da += 2 * math.pi
-    elif not sweep and da > 0:
-        da -= 2 * math.pi
-    n = max(int(abs(da) / (math.pi / 16)), 2)
-    out = []
-    for a in np.linspace(a0 + da / n, a0 + da, n):
-        x, y = rx * math.cos(a), ry * math.sin(a)
-        out.append(np.array([c * x - s * y + cx, s * x + c * y + cy]))
-    out[-1] = np.asarray(p1, dtype=np.float64)
-    return out
-
-
-def _bezier(points: Sequence[np.ndarray]) -> list[np.ndarray]:
-    u = np.linspace(0.0, 1.0, _CURVE_STEPS + 1)[1:, None]
-    if len(points) == 3:
-        p0, p1, p2 = points
-        return list((1 - u) ** 2 * p0 + 2 * u * (1 - u) * p1 + u**2 * p2)
-    p0, p1, p2, p3 = points
-    return list((1 - u) ** 3 * p0 + 3 * u * (1 - u) ** 2 * p1 + 3 * u**2 * (1 - u) * p2 + u**3 * p3)
-
-
-def _path_polylines(d: str) -> list[np.ndarray]:
-    """Flatten SVG path data into polylines (one per sub-path)."""
-    subpaths: list[list[np.ndarray]] = []
-    cur = np.zeros(2)
-    start = np.zeros(2)
-    last_ctrl = None
-    last_cmd = ""
-    for cmd, args in _CMD.findall(d):
-        v = [float(x) for x in _NUM.findall(args)]
-        rel = cmd.islower()
-        up = cmd.upper()
-        if up == "Z":
-            if subpaths:
-                subpaths[-1].append(start.copy())
-            cur = start.copy()
-            last_cmd, last_ctrl = "Z", None
-            continue
-        size = {"M": 2, "L": 2, "H": 1, "V": 1, "C": 6, "S": 4, "Q": 4, "T": 2, "A": 7}[up]
-        if len(v) < size or len(v) % size:
-            raise ValueError(f"path command {cmd} needs numbers in groups of {size}")
-        for j in range(0, len(v), size):
-            a = v[j : j + size]
-            base = cur if rel else np.zeros(2)
-            if up == "M":
-                cur = base + a[:2]
-                start = cur.copy()
-                subpaths.append([cur.copy()])
-                up = "L"  # further pairs are line-tos
-                last_ctrl = None
-                continue
-            if not subpaths:
-                subpaths.append([cur.copy()])
-            pts = subpaths[-1]
-            if up == "L":
-                cur = base + a[:2]
-                pts.append(cur.copy())
-                last_ctrl = None
-            elif up == "H":
-                cur = np.array([a[0] + (cur[0] if rel else 0.0), cur[1]])
-                pts.append(cur.copy())
-                last_ctrl = None
-            elif up == "V":
-                cur = np.array([cur[0], a[0] + (cur[1] if rel else 0.0)])
-                pts.append(cur.copy())
-                last_ctrl = None
-            elif up in "CS":
-                if up == "C":
-                    c1 = base + a[0:2]
-                    c2, end = base + a[2:4], base + a[4:6]
-                else:
-                    reflect = last_cmd in "CS" and last_ctrl is not None
-                    c1 = 2 * cur - last_ctrl if reflect else cur.copy()
-                    c2, end = base + a[0:2], base + a[2:4]
-                pts.extend(_bezier([cur, c1, c2, end]))
-                last_ctrl, cur = c2, end
-            elif up in "QT":
-                if up == "Q":
-                    c1, end = base + a[0:2], base + a[2:4]
-                else:
-                    reflect = last_cmd in "QT" and last_ctrl is not None
-                    c1 = 2 * cur - last_ctrl if reflect else cur.copy()
-                    end = base + a[0:2]
-                pts.extend(_bezier([cur, c1, end]))
-                last_ctrl, cur = c1, end
-            elif up == "A":
-                end = base + a[5:7]
-                pts.extend(_arc(cur, a[0], a[1], a[2], bool(a[3]), bool(a[4]), end))
-                cur = end
-                last_ctrl = None
-            last_cmd = up
-        last_cmd = up
-    return [np.array(p) for p in subpaths if len(p) >= 2]
-
-
-def _points_attr(text: str) -> np.ndarray:
-    v = [float(x) for x in _NUM.findall(text or "")]
-    return np.array(v[: len(v) // 2 * 2]).reshape(-1, 2)
-
-
-def _width(value: str | None) -> float:
-    if value is None:
-        return 1.0
-    found = _NUM.findall(value)
-    return float(found[0]) if found else 1.0
-
-
 #: limits of an SVG drawing read as strokes (file bytes, canvas pixels per side)
 MAX_SVG_BYTES = 64 * 1024 * 1024
 MAX_SVG_SIDE = 16384
+_ENTITY = re.compile(rb"<!ENTITY", re.I)
 
 
 def check_svg_size(width: float, height: float, path) -> tuple[int, int]:
@@ -231,86 +69,158 @@ def check_svg_size(width: float, height: float, path) -> tuple[int, int]:
     return max(1, math.ceil(width)), max(1, math.ceil(height))
 
 
-def read_svg_strokes(
-    path: str | os.PathLike, skip_ids: Sequence[str] = (), with_groups: bool = False
-):
-    """Read the stroked lines of an SVG file as :class:`Stroke` objects (see module docstring).
+def _load(path: Path):
+    """The parsed ``svgelements.SVG`` of ``path`` (StrokeError, one line, for anything unreadable).
 
-    Elements inside a group whose ``id`` is in ``skip_ids`` are ignored. With ``with_groups``
-    returns ``(strokes, group_ids)`` where ``group_ids[i]`` is the tuple of ancestor group ids.
+    Entity declarations are refused before any parser sees them: an external entity (XXE) could read
+    another file and nested internal ones expand exponentially (billion laughs). Neither occurs in
+    drawings exported by Illustrator, Inkscape, Affinity or SVGO.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise StrokeError(f"{path}: SVG file not found")
-    if path.stat().st_size > MAX_SVG_BYTES:
+    import io
+
+    try:
+        size = path.stat().st_size
+        if size > MAX_SVG_BYTES:
+            raise StrokeError(
+                f"{path}: {size} bytes, over the {MAX_SVG_BYTES}-byte limit of an SVG drawing; "
+                "simplify it"
+            )
+        data = path.read_bytes()
+    except OSError as exc:
+        raise StrokeError(f"{path}: cannot read the SVG ({exc.strerror})") from None
+    if _ENTITY.search(data):
         raise StrokeError(
-            f"{path}: {path.stat().st_size} bytes, over the {MAX_SVG_BYTES}-byte limit of an SVG "
-            "drawing; simplify it"
+            f"{path}: the SVG declares XML entities (<!ENTITY>), which are refused (they can read "
+            "other files or expand without bound); export it again without a DOCTYPE"
         )
     try:
-        root = ET.parse(path).getroot()
+        root = ET.fromstring(data)
     except ET.ParseError as exc:
         raise StrokeError(f"{path}: not a readable SVG/XML file ({exc})") from None
     if _tag(root) != "svg":
         raise StrokeError(f"{path}: the root element is <{_tag(root)}>, not <svg>")
+    from svgelements import SVG
+
+    try:
+        return SVG.parse(io.BytesIO(data), reify=True, ppi=96.0), root
+    except Exception as exc:  # svgelements raises plain ValueErrors for malformed values
+        raise StrokeError(
+            f"{path}: cannot interpret the SVG ({type(exc).__name__}: {exc})"
+        ) from None
+
+
+def _polylines(shape) -> list[np.ndarray]:
+    """Sub-paths of a (reified) svgelements shape as (n, 2) point arrays; curves sampled every
+    ~1 px (at least _CURVE_STEPS points per segment)."""
+    from svgelements import Close, Line, Move, Path
+
+    path = shape if isinstance(shape, Path) else Path(shape)
+    out: list[np.ndarray] = []
+    for sub in path.as_subpaths():
+        pts: list[np.ndarray] = []
+        for seg in sub:
+            if isinstance(seg, Move):
+                if len(pts) > 1:
+                    out.append(np.array(pts))
+                pts = [np.array([seg.end.x, seg.end.y])]
+                continue
+            if seg.start is None or seg.end is None:
+                continue
+            if not pts:
+                pts = [np.array([seg.start.x, seg.start.y])]
+            if isinstance(seg, (Line, Close)):
+                pts.append(np.array([seg.end.x, seg.end.y]))
+                continue
+            n = max(_CURVE_STEPS, int(math.ceil(seg.length(error=1e-4))))
+            sampled = np.asarray(seg.npoint(np.linspace(0.0, 1.0, n + 1)[1:]), dtype=np.float64)
+            pts.extend(sampled.reshape(-1, 2))
+        if len(pts) > 1:
+            out.append(np.array(pts))
+    return out
+
+
+def read_svg_strokes(
+    path: str | os.PathLike,
+    skip_ids: Sequence[str] = (),
+    with_groups: bool = False,
+    units: str = "px",
+):
+    """Read the stroked lines of an SVG file as :class:`Stroke` objects (see module docstring).
+
+    Parsing is svgelements' (pinned): CSS ``<style>`` classes and ``style`` attributes, every path
+    command (packed arc flags included), ``<rect>``, ``<circle>``, ``<ellipse>``, ``<line>``,
+    ``<polyline>``, ``<polygon>``, ``<use>``, transforms, and units (mm, cm, in, pt at 96 px/in).
+    ``units="px"`` gives coordinates and widths in CSS pixels of the document's width × height (an
+    ``width="100mm"`` drawing is 377.95 px wide); ``units="user"`` in the viewBox's user units.
+
+    Elements inside a group whose ``id`` is in ``skip_ids`` are ignored. With ``with_groups``
+    returns ``(strokes, group_ids)`` where ``group_ids[i]`` is the tuple of ancestor group ids.
+    """
+    from svgelements import Group, Matrix, Shape, Use
+
+    if units not in ("px", "user"):
+        raise StrokeError(f"units={units!r}: choose 'px' or 'user'")
+    path = Path(path)
+    if not path.is_file():
+        raise StrokeError(f"{path}: SVG file not found")
+    svg, _ = _load(path)
+    to_user = None
+    if units == "user" and getattr(svg, "viewbox_transform", None):
+        to_user = ~Matrix(svg.viewbox_transform)
     strokes: list[Stroke] = []
     groups: list[tuple[str, ...]] = []
     skipped_fill = 0
 
-    def visit(el, matrix, style, ancestors):
+    def visit(container, ancestors):
         nonlocal skipped_fill
-        tag = _tag(el)
-        if tag in ("defs", "metadata", "title", "desc", "clipPath", "mask", "symbol", "text"):
-            return
-        if el.get("id") in skip_ids:
-            return
-        matrix = matrix @ _parse_transform(el.get("transform"))
-        style = _style(el, style)
-        if style.get("display") == "none":
-            return
-        if tag in ("svg", "g", "a"):
-            anc = ancestors + ((el.get("id") or ""),) if tag == "g" else ancestors
-            for child in el:
-                visit(child, matrix, style, anc)
-            return
-        try:
-            if tag == "path":
-                polys = _path_polylines(el.get("d") or "")
-            elif tag in ("polyline", "polygon"):
-                p = _points_attr(el.get("points"))
-                polys = [np.vstack([p, p[:1]]) if tag == "polygon" and len(p) else p]
-            elif tag == "line":
-                coords = [float(el.get(k, "0")) for k in ("x1", "y1", "x2", "y2")]
-                polys = [np.array(coords).reshape(2, 2)]
-            else:
-                return
-        except ValueError as exc:
-            raise StrokeError(f"{path}: element {el.get('id') or tag!r}: {exc}") from None
-        stroke = style.get("stroke", "none")
-        if stroke in ("none", "transparent", ""):
-            if style.get("fill", "black") not in ("none", ""):
-                skipped_fill += 1
-            return
-        # Width scales by the transform's mean linear scale.
-        scale = math.sqrt(abs(np.linalg.det(matrix[:2, :2])))
-        width = _width(style.get("stroke-width")) * scale
-        for poly in polys:
-            if len(poly) < 2:
+        for el in container:
+            eid = getattr(el, "id", None)
+            if eid is not None and eid in skip_ids:
                 continue
-            pts = poly @ matrix[:2, :2].T + matrix[:2, 2]
-            try:
-                strokes.append(Stroke(pts, width, id=el.get("id")))
-            except StrokeError as exc:
-                raise StrokeError(f"{path}: element {el.get('id') or tag!r}: {exc}") from None
-            groups.append(ancestors)
+            values = getattr(el, "values", {}) or {}
+            if values.get("display") == "none" or values.get("visibility") == "hidden":
+                continue
+            if isinstance(el, (Group, Use)):
+                anc = ancestors + ((eid or ""),) if isinstance(el, Group) else ancestors
+                visit(el, anc)
+                continue
+            if not isinstance(el, Shape):
+                continue  # text, images
+            stroke = el.stroke
+            if stroke is None or stroke.value is None or (stroke.alpha == 0):
+                fill = el.fill
+                if fill is not None and fill.value is not None:
+                    skipped_fill += 1
+                continue
+            width = float(el.implicit_stroke_width or el.stroke_width or 1.0)
+            for poly in _polylines(el):
+                if to_user is not None:
+                    a, b, c, d, e, f = (
+                        to_user.a,
+                        to_user.b,
+                        to_user.c,
+                        to_user.d,
+                        to_user.e,
+                        to_user.f,
+                    )
+                    poly = np.column_stack(
+                        [a * poly[:, 0] + c * poly[:, 1] + e, b * poly[:, 0] + d * poly[:, 1] + f]
+                    )
+                w = width * (
+                    math.sqrt(abs(to_user.a * to_user.d - to_user.b * to_user.c))
+                    if to_user is not None
+                    else 1.0
+                )
+                try:
+                    strokes.append(Stroke(poly, w, id=eid))
+                except StrokeError as exc:
+                    raise StrokeError(
+                        f"{path}: element {eid or type(el).__name__!r}: {exc}"
+                    ) from None
+                groups.append(ancestors)
 
-    visit(root, np.eye(3), {}, ())
+    visit(svg, ())
     for stroke in strokes:
-        if not (np.all(np.isfinite(stroke.points)) and np.all(np.isfinite(stroke.thickness))):
-            raise StrokeError(
-                f"{path}: element {stroke.id or 'a path'!r} has coordinates or a stroke width "
-                "that are not finite numbers; fix the SVG"
-            )
         extent = float(np.abs(stroke.points).max(initial=0.0))
         if extent > MAX_SVG_SIDE * 16:
             raise StrokeError(
@@ -324,6 +234,20 @@ def read_svg_strokes(
             skipped_fill,
         )
     return (strokes, groups) if with_groups else strokes
+
+
+def svg_size(path: str | os.PathLike, strokes: Sequence[Stroke] = ()) -> tuple[int, int]:
+    """The drawing size (width, height) in CSS px (96/in) of an SVG file, as :func:`read_svg_strokes`
+    measures coordinates; from the strokes' extent when the file gives no size."""
+    svg, root = _load(Path(path))
+    if root.get("width") is not None or root.get("viewBox") is not None:
+        w, h = float(getattr(svg, "width", 0) or 0), float(getattr(svg, "height", 0) or 0)
+        if w > 0 and h > 0 or not math.isfinite(w) or not math.isfinite(h):
+            return check_svg_size(w - 1e-6, h - 1e-6, path)
+    if strokes:
+        hi = np.max([s.points.max(axis=0) + s.thickness.max() for s in strokes], axis=0)
+        return check_svg_size(float(hi[0]) + 1, float(hi[1]) + 1, path)
+    return 256, 256
 
 
 # --------------------------------------------------------------------------- trace sheet
@@ -439,7 +363,7 @@ def read_trace_sheet(
         )
     cell = float(root.get("data-cell"))
     columns = int(root.get("data-columns"))
-    strokes = read_svg_strokes(path, skip_ids=("guides",))
+    strokes = read_svg_strokes(path, skip_ids=("guides",), units="user")
     if not strokes:
         raise StrokeError(f"{path}: nothing is drawn on the sheet (stroked paths outside 'guides')")
     lines = style_set.style(reference)
