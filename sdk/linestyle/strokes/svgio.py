@@ -99,6 +99,7 @@ def _load(path: Path):
         raise StrokeError(f"{path}: not a readable SVG/XML file ({exc})") from None
     if _tag(root) != "svg":
         raise StrokeError(f"{path}: the root element is <{_tag(root)}>, not <svg>")
+    _check_root(root, path)
     from svgelements import SVG
 
     try:
@@ -109,9 +110,59 @@ def _load(path: Path):
         ) from None
 
 
-def _polylines(shape) -> list[np.ndarray]:
+_FAR = MAX_SVG_SIDE * 16  # coordinates beyond this (px from the origin) are refused
+_MAX_SEGMENT_POINTS = 4096
+
+
+def _check_point(x: float, y: float, what: str) -> None:
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise StrokeError(f"{what} has coordinates that are not finite numbers; fix the SVG")
+    if max(abs(x), abs(y)) > _FAR:
+        raise StrokeError(
+            f"{what} lies {max(abs(x), abs(y)):.3g} px from the origin; an SVG drawing must fit "
+            f"in {MAX_SVG_SIDE} px — fix its coordinates"
+        )
+
+
+def _number(text: str) -> float | None:
+    """The number of an SVG length (``"100mm"`` → 100.0); None for percentages or no number."""
+    text = text.strip()
+    if text.endswith("%"):
+        return None
+    match = re.match(
+        r"^([-+]?(?:inf(?:inity)?|nan|\d+\.?\d*(?:[eE][-+]?\d+)?|\.\d+(?:[eE][-+]?\d+)?))",
+        text,
+        re.I,
+    )
+    return float(match.group(1)) if match else None
+
+
+def _check_root(root, path) -> None:
+    """Refuse a canvas that is not a positive finite size, or far over the size limit."""
+    for name in ("width", "height"):
+        raw = root.get(name)
+        value = _number(raw) if raw is not None else None
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise StrokeError(f"{path}: SVG {name} {raw!r} is not a positive finite size; fix it")
+    box = root.get("viewBox")
+    if box:
+        try:
+            vals = [float(v) for v in box.replace(",", " ").split()]
+        except ValueError:
+            raise StrokeError(f"{path}: SVG viewBox {box!r} is not four numbers; fix it") from None
+        if len(vals) != 4 or not all(math.isfinite(v) for v in vals) or min(vals[2:]) <= 0:
+            raise StrokeError(f"{path}: SVG viewBox {box!r} is not a positive finite box; fix it")
+        if max(abs(v) for v in vals) > _FAR:
+            raise StrokeError(
+                f"{path}: SVG viewBox {box!r} is over the {MAX_SVG_SIDE}-px limit; scale the "
+                "drawing down"
+            )
+
+
+def _polylines(shape, what: str) -> list[np.ndarray]:
     """Sub-paths of a (reified) svgelements shape as (n, 2) point arrays; curves sampled every
-    ~1 px (at least _CURVE_STEPS points per segment)."""
+    ~1 px (at least _CURVE_STEPS points per segment). StrokeError (naming ``what``) for
+    coordinates that are not finite or lie far outside any drawing."""
     from svgelements import Close, Line, Move, Path
 
     path = shape if isinstance(shape, Path) else Path(shape)
@@ -119,6 +170,9 @@ def _polylines(shape) -> list[np.ndarray]:
     for sub in path.as_subpaths():
         pts: list[np.ndarray] = []
         for seg in sub:
+            for p in (seg.start, seg.end, *getattr(seg, "control_points", ())):
+                if p is not None:
+                    _check_point(float(p.x), float(p.y), what)
             if isinstance(seg, Move):
                 if len(pts) > 1:
                     out.append(np.array(pts))
@@ -131,7 +185,10 @@ def _polylines(shape) -> list[np.ndarray]:
             if isinstance(seg, (Line, Close)):
                 pts.append(np.array([seg.end.x, seg.end.y]))
                 continue
-            n = max(_CURVE_STEPS, int(math.ceil(seg.length(error=1e-4))))
+            length = float(seg.length(error=1e-4))
+            if not math.isfinite(length):
+                raise StrokeError(f"{what} has a curve that is not a finite length; fix the SVG")
+            n = min(max(_CURVE_STEPS, int(math.ceil(length))), _MAX_SEGMENT_POINTS)
             sampled = np.asarray(seg.npoint(np.linspace(0.0, 1.0, n + 1)[1:]), dtype=np.float64)
             pts.extend(sampled.reshape(-1, 2))
         if len(pts) > 1:
@@ -193,7 +250,7 @@ def read_svg_strokes(
                     skipped_fill += 1
                 continue
             width = float(el.implicit_stroke_width or el.stroke_width or 1.0)
-            for poly in _polylines(el):
+            for poly in _polylines(el, f"{path}: element {eid or type(el).__name__!r}"):
                 if to_user is not None:
                     a, b, c, d, e, f = (
                         to_user.a,
