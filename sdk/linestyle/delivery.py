@@ -244,21 +244,21 @@ def deliver(
         inner = [f for f in lines.families if f not in outer]
         groups = [_densify(lines.of(fams)) for fams in (outer, inner) if fams]
     t2 = time.perf_counter()
-    out = []
-    snapped = total = 0
     radius = SNAP_RADIUS * float(scale.max())
-    for s in strokes:
-        pts = (s.points + 0.0) * scale  # pixel-centre coordinates scale with the frame
-        hit = np.zeros(len(pts), bool)
-        for targets in groups:
-            moved, more = snap_points(pts[~hit], targets, radius)
-            pts[~hit] = moved
-            hit[~hit] = more
-        snapped += int(hit.sum())
-        total += len(hit)
+    # all strokes' points at once (one KD-tree query per target group)
+    counts = [len(s.points) for s in strokes]
+    pts = np.concatenate([s.points for s in strokes]) * scale  # pixel coordinates scale
+    hit = np.zeros(len(pts), bool)
+    for targets in groups:
+        moved, more = snap_points(pts[~hit], targets, radius)
+        pts[~hit] = moved
+        hit[~hit] = more
+    snapped, total = int(hit.sum()), len(hit)
+    out = []
+    for s, p in zip(strokes, np.split(pts, np.cumsum(counts)[:-1]), strict=True):
         # the pen width the model drew, in pixels (a 1-2 px line stays 1-2 px at delivery size)
         thickness = np.clip(np.asarray(s.thickness, np.float64), 1.0, None)
-        out.append(Stroke(pts, thickness, s.id, s.family))
+        out.append(Stroke(p, thickness, s.id, s.family))
     image = rasterise(out, size)
     if stats is not None:
         stats["vectorise_s"] = stats.get("vectorise_s", 0.0) + (t1 - t0)

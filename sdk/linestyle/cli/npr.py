@@ -139,6 +139,7 @@ def npr_command(
             seq, stage, out, times, size_wh, line_set_items, selection, levels, svg, width, renderer
         )
         return
+    _check_coverage(seq, times, size_wh, renderer)
     out.mkdir(parents=True, exist_ok=True)
     with progress(times, label="npr", length=len(times)) as bar:
         for t in bar:
@@ -152,6 +153,27 @@ def npr_command(
                 with atomic_write(out / f"{stem}.svg", "w") as handle:
                     handle.write(npr.to_svg(drawn, width=width))
     log.info("%s: %d frame(s) written to %s", stage, len(times), out)
+
+
+def _check_coverage(seq, times, size, renderer) -> None:
+    """Refuse (before writing anything) a shot whose mesh covers no pixel in the first selected
+    frame nor in frames sampled over the shot — a camera that sees nothing (aimed away, clipping
+    range in the wrong units) would otherwise give blank drawings and exit 0."""
+    from ..errors import StageError
+    from ..maps import sample_times
+    from ..npr.extract import rasterizer
+
+    raster = rasterizer(seq, size, renderer)
+    # the selection first, then frames across the whole shot (a farm chunk of frames where the
+    # subject is off screen still draws its empty frames)
+    for t in list(times[:1]) + sample_times(seq.time_codes, 8):
+        if (raster.face_ids(seq.frame(t)) >= 0).any():
+            return
+    camera = seq.camera_path or "the automatic camera"
+    raise StageError(
+        f"{seq.path}: the mesh covers no pixel through {camera} at frame {times[0]:g} nor at frames "
+        "sampled over the shot; check the camera's aim and clipping range, or --prim"
+    )
 
 
 def _npr_line_sets(seq, stage, out, times, size_wh, items, selection, levels, svg, width, renderer):

@@ -273,3 +273,18 @@ def test_a_setting_that_names_no_camera_is_one_line(tmp_path):
     assert "/World/CamA, /World/CamB; pass one with --camera" in message
     with pytest.raises(ls.StageError, match="not in the stage"):
         ls.open_stage(write_two_cameras(tmp_path / "rs.usda", ["CamA"], render_settings="/Nope"))
+
+
+def test_npr_refuses_a_camera_that_sees_nothing(tmp_path):
+    from linestyle.cli import main
+
+    path = write_metres(
+        tmp_path / "far.usda", clipping=(0.1, 5.0)
+    )  # the scene is beyond the far plane
+    out = tmp_path / "npr"
+    result = CliRunner().invoke(main, ["npr", str(path), "-o", str(out), "--size", "128"])
+    assert result.exit_code == 2
+    assert "covers no pixel through /World/Camera" in result.output and "clipping" in result.output
+    assert not out.exists() or not any(out.iterdir())
+    ok = CliRunner().invoke(main, ["npr", str(write_metres(tmp_path / "m.usda")), "-o", str(out)])
+    assert ok.exit_code == 0, ok.output

@@ -87,7 +87,9 @@ def test_frame_with_nothing_visible_gives_empty_drawing_and_log(tmp_path):
     pts, counts, idx = stages._cube()
     stages._define_mesh(stage, "/Root/Cube", pts, counts, idx)
     cam = stages._add_camera(stage)
-    cam.AddRotateYOp().Set(180.0)  # look away from the cube
+    turn = cam.AddRotateYOp()  # look away from the cube at frame 0 (it is seen at frame 1)
+    turn.Set(180.0, 0)
+    turn.Set(0.0, 1)
     _ = Gf
     stage.GetRootLayer().Save()
     out = tmp_path / "out"
