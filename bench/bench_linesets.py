@@ -1,8 +1,9 @@
 """Line sets (#28) on the generated character-and-set shot (linestyle.testing.linesets), 256².
 
 ``--cost``: seconds per frame of ``render_line_sets`` with two sets (character, background) against
-``linestyle.render`` of the same frames as one set, from a fresh sequence each repeat (maps,
-normalisation, GeoNet and generator all included); medians over repeats, ratio two/one.
+``linestyle.render`` of the same frames as one set, from a fresh sequence each repeat (visibility,
+curvature, maps, GeoNet and generator included; the once-per-shot map normalisation is measured
+before the clock starts, in both cases); medians over repeats, ratio two/one.
 
 ``--styles``: the acceptance of #28 — two sets with different keyframe styles. Each set gets one
 keyframe at frame 0: the NPR drawing of that set (drawn with the rest of the scene occluding it) in
@@ -24,16 +25,16 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-SILHOUETTE = {"contours": 0, "boundaries": 0}
-ALL = {"contours": 0, "boundaries": 0, "suggestive": 0, "ridges": 0, "valleys": 0, "apparent": 0}
 HERO = {"hero": ["/Root/Character"]}
 
 
 def cost(args, shot: Path) -> dict:
     import linestyle as ls
     from linestyle.linesets import LineSets, render_line_sets
+    from linestyle.maps import sequence_normalisation
 
     model = ls.load_model(args.bundle, threads=args.threads)
     names = sorted(model.presets)
@@ -46,11 +47,13 @@ def cost(args, shot: Path) -> dict:
     for _ in range(args.repeats):
         # alternate so that machine load drifts hit both
         seq = ls.open_stage(shot)
+        sequence_normalisation(seq, (256, 256))  # once per shot, not per frame: outside the clock
         t0 = time.perf_counter()
         for _ in ls.render(seq, model, one_key, size=(256, 256), times=times):
             pass
         one.append((time.perf_counter() - t0) / len(times))
         seq = ls.open_stage(shot)
+        sequence_normalisation(seq, (256, 256))
         t0 = time.perf_counter()
         for _ in render_line_sets(seq, model, LineSets(HERO), two_keys, (256, 256), times):
             pass
@@ -65,65 +68,54 @@ def cost(args, shot: Path) -> dict:
 
 def styles(args, shot: Path) -> dict:
     import linestyle as ls
-    from linestyle.linesets import LineSets, embed_line_set, npr_line_sets, render_line_sets
-    from linestyle.metrics import chamfer
+    from linestyle.testing.linesets import style_separation
 
-    size = (256, 256)
     seq = ls.open_stage(shot)
-    sets = LineSets(HERO)
-    assignment = sets.assign(seq)
     model = ls.load_model(args.bundle, threads=args.threads)
-    frames = [t for t in seq.time_codes if 3 <= t <= 12]
-    npr = {}  # (style name, t) -> LineSetFrame with every set in that style
-    for t in [0.0] + frames:
-        for name, sel in (("silhouette", SILHOUETTE), ("all", ALL)):
-            npr[(name, t)] = npr_line_sets(seq, t, size, sets, {"*": sel})[0]
+    save = Path(args.save) if args.save else None
+    if save is not None:
+        save.mkdir(parents=True, exist_ok=True)
     results = {}
     for hero_style, set_style in (("silhouette", "all"), ("all", "silhouette")):
         own = {"hero": hero_style, "default": set_style}
         other = {"hero": set_style, "default": hero_style}
-        # the NPR reference: line sets drawn with their own families
-        sel = {"hero": ALL if hero_style == "all" else SILHOUETTE}
-        sel["default"] = ALL if set_style == "all" else SILHOUETTE
-        keys = ls.Keyframes()
-        maps = ls.geometry_maps(seq, 0, size=size)
-        labels = assignment.pixel_labels(seq.frame(0), maps.visibility.face_id)
         t0 = time.perf_counter()
-        for i, name in enumerate(assignment.names):
-            drawing = npr[(own[name], 0.0)].layers[name]
-            z, rep, ignored = embed_line_set(
-                model, drawing, maps, labels, i, name, steps=args.steps
-            )
-            keys.add(0, z, line_set="" if name == "default" else name)
-        embed_s = time.perf_counter() - t0
-        out = {f.time: f for f in render_line_sets(seq, model, sets, keys, size, frames)}
-        wins = {n: 0 for n in assignment.names}
-        npr_wins = {n: 0 for n in assignment.names}
-        rows = []
-        for t in frames:
-            ref = npr_line_sets(seq, t, size, sets, sel)[0]
-            for name in assignment.names:
-                layer = out[t].layers[name]
-                d_own = chamfer(layer, npr[(own[name], t)].layers[name])
-                d_other = chamfer(layer, npr[(other[name], t)].layers[name])
-                wins[name] += d_own < d_other
-                n_own = chamfer(ref.layers[name], npr[(own[name], t)].layers[name])
-                n_other = chamfer(ref.layers[name], npr[(other[name], t)].layers[name])
-                npr_wins[name] += n_own < n_other
-                rows.append((t, name, d_own, d_other))
+        r = style_separation(seq, model, own, HERO, steps=args.steps, threshold=args.threshold)
+        took = time.perf_counter() - t0
         key = f"hero={hero_style}, set={set_style}"
-        results[key] = {"model": wins, "npr": npr_wins, "frames": len(frames), "rows": rows}
-        print(f"\n{key}  (embedding {embed_s:.0f} s for both sets, {args.steps} L-BFGS steps)")
+        results[key] = r
+        if save is not None:
+            tag = f"hero-{hero_style}_set-{set_style}"
+            r["keys"].save(save / f"{tag}.keyframes.json")
+            _sheet(save / f"{tag}.png", r["layers"], r["npr"], own, other, [0.0, 3.0, 12.0])
+        print(f"\n{key}  ({took:.0f} s incl. embedding both sets, {args.steps} L-BFGS steps)")
+        for name, (a, b) in r["keyframe"].items():
+            print(f"  at the keyframe, {name}: d(own) {a:.2f}  d(other) {b:.2f}")
         print(f"{'frame':>5s} {'set':8s} {'d(own)':>8s} {'d(other)':>9s}")
-        for t, name, a, b in rows:
+        for t, name, a, b in r["rows"]:
             print(f"{t:5g} {name:8s} {a:8.2f} {b:9.2f}{'' if a < b else '   <- other nearer'}")
-        for name in assignment.names:
+        n = r["frames"]
+        for name in r["wins"]:
             print(
-                f"  {name:8s} model layer nearer its own style on {wins[name]}/{len(frames)} "
-                f"frames ({100 * wins[name] / len(frames):.0f} %); NPR line sets "
-                f"{npr_wins[name]}/{len(frames)}"
+                f"  {name:8s} model layer nearer its own style on {r['wins'][name]}/{n} frames "
+                f"({100 * r['wins'][name] / n:.0f} %); NPR line sets {r['npr_wins'][name]}/{n}"
             )
     return results
+
+
+def _sheet(path: Path, out, npr, own, other, times) -> None:
+    """Rows: frames; columns per set: model layer, NPR own style, NPR other style."""
+    from linestyle.imaging import write_drawing
+
+    rows = []
+    for t in times:
+        tiles = []
+        for name in ("hero", "default"):
+            tiles += [out[t].layers[name], npr[(own[name], t)].layers[name]]
+            tiles.append(npr[(other[name], t)].layers[name])
+        sep = np.full((tiles[0].shape[0], 4), 0.35, np.float32)
+        rows.append(np.concatenate([x for tile in tiles for x in (tile, sep)][:-1], axis=1))
+    write_drawing(path, np.concatenate(rows, axis=0))
 
 
 def main() -> None:
@@ -135,6 +127,8 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=50, help="L-BFGS steps per keyframe embedding")
     p.add_argument("--cost", action="store_true")
     p.add_argument("--styles", action="store_true")
+    p.add_argument("--save", default=None, help="folder for the codes and a comparison sheet")
+    p.add_argument("--threshold", type=float, default=0.5, help="ink threshold of the chamfer")
     args = p.parse_args()
     from linestyle.testing.linesets import write_character_and_set
 

@@ -85,3 +85,97 @@ def write_character_and_set(path: str | Path, frames: int = 24) -> Path:
     collection.CreateIncludesRel().AddTarget("/Root/Character")
     stage.GetRootLayer().Save()
     return path
+
+
+SILHOUETTE = {"contours": 0, "boundaries": 0}
+ALL_FAMILIES = {
+    "contours": 0,
+    "boundaries": 0,
+    "suggestive": 0,
+    "ridges": 0,
+    "valleys": 0,
+    "apparent": 0,
+}
+STYLES = {"silhouette": SILHOUETTE, "all": ALL_FAMILIES}
+
+
+def style_separation(
+    seq,
+    model,
+    own: dict,
+    sets,
+    key_frame: float = 0.0,
+    frames=None,
+    size=(256, 256),
+    steps: int = 50,
+    threshold: float = 0.5,
+) -> dict:
+    """The acceptance measurement of line sets with different keyframe styles.
+
+    ``own`` maps set names ("default" included) to a style of :data:`STYLES`. Each set gets one
+    keyframe at ``key_frame``: the NPR drawing of that set (the rest of the scene occluding) in its
+    own style, embedded on the set's maps. On every frame of ``frames`` (default: 3..12 frames from
+    the keyframe) each set's layer is compared (:func:`linestyle.metrics.chamfer`) with the set's
+    NPR drawing in its own style and in the other style. Returns ``{"rows": [(t, set, d_own,
+    d_other)], "wins": {set: frames nearer its own style}, "npr_wins": {…} (the same for NPR line
+    sets drawn in the own styles), "frames": n, "keyframe": {set: (d_own, d_other)}, "layers":
+    {t: LineSetFrame}, "npr": {(style, t): LineSetFrame}, "keys": Keyframes}``.
+    """
+    from ..keyframes import Keyframes
+    from ..linesets import LineSets, embed_line_set, npr_line_sets, render_line_sets
+    from ..maps import geometry_maps
+    from ..metrics import chamfer
+
+    sets = sets if isinstance(sets, LineSets) else LineSets(sets)
+    assignment = sets.assign(seq)
+    if frames is None:
+        frames = [t for t in seq.time_codes if 3 <= abs(t - key_frame) <= 12]
+    other = {n: ("all" if s == "silhouette" else "silhouette") for n, s in own.items()}
+    npr = {}
+    for t in [key_frame] + list(frames):
+        for style, sel in STYLES.items():
+            npr[(style, t)] = npr_line_sets(seq, t, size, sets, {"*": sel})[0]
+    maps = geometry_maps(seq, key_frame, size=size)
+    labels = assignment.pixel_labels(seq.frame(key_frame), maps.visibility.face_id, seq.cache)
+    keys = Keyframes()
+    for i, name in enumerate(assignment.names):
+        drawing = npr[(own[name], key_frame)].layers[name]
+        z, _, _ = embed_line_set(model, drawing, maps, labels, i, name, steps=steps)
+        keys.add(key_frame, z, line_set="" if name == "default" else name)
+    layers = {
+        f.time: f for f in render_line_sets(seq, model, sets, keys, size, [key_frame, *frames])
+    }
+    sel = {n: STYLES[s] for n, s in own.items()}
+    rows, wins, npr_wins = (
+        [],
+        dict.fromkeys(assignment.names, 0),
+        dict.fromkeys(assignment.names, 0),
+    )
+    for t in frames:
+        ref = npr_line_sets(seq, t, size, sets, sel)[0]
+        for name in assignment.names:
+            layer = layers[t].layers[name]
+            a = chamfer(layer, npr[(own[name], t)].layers[name], threshold)
+            b = chamfer(layer, npr[(other[name], t)].layers[name], threshold)
+            wins[name] += a < b
+            ra = chamfer(ref.layers[name], npr[(own[name], t)].layers[name], threshold)
+            rb = chamfer(ref.layers[name], npr[(other[name], t)].layers[name], threshold)
+            npr_wins[name] += ra < rb
+            rows.append((t, name, a, b))
+    at_key = {
+        n: (
+            chamfer(layers[key_frame].layers[n], npr[(own[n], key_frame)].layers[n], threshold),
+            chamfer(layers[key_frame].layers[n], npr[(other[n], key_frame)].layers[n], threshold),
+        )
+        for n in assignment.names
+    }
+    return {
+        "rows": rows,
+        "wins": wins,
+        "npr_wins": npr_wins,
+        "frames": len(frames),
+        "keyframe": at_key,
+        "layers": layers,
+        "npr": npr,
+        "keys": keys,
+    }

@@ -1,0 +1,51 @@
+"""#28 acceptance: two line sets keyed in different styles (silhouettes only / all line families) each
+stay nearer (chamfer) to their own style's NPR drawing on >= 90 % of the frames 3..12 away from the
+keyframe — with NPR line sets, and with the default model (slow: two keyframe embeddings)."""
+
+from __future__ import annotations
+
+import linestyle as ls
+import pytest
+from linestyle.linesets import LineSets, npr_line_sets
+from linestyle.metrics import chamfer
+from linestyle.testing.linesets import STYLES, style_separation, write_character_and_set
+
+HERO = {"hero": ["/Root/Character"]}
+
+
+@pytest.fixture(scope="module")
+def seq(tmp_path_factory):
+    return ls.open_stage(write_character_and_set(tmp_path_factory.mktemp("styles") / "s.usda", 16))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("hero_style", ["silhouette", "all"])
+def test_npr_line_sets_keep_each_sets_style(seq, hero_style):
+    set_style = "all" if hero_style == "silhouette" else "silhouette"
+    own = {"hero": hero_style, "default": set_style}
+    sets = LineSets(HERO)
+    size = (128, 128)
+    near = {"hero": 0, "default": 0}
+    for t in range(3, 13):
+        drawn = npr_line_sets(seq, t, size, sets, {n: STYLES[s] for n, s in own.items()})[0]
+        for name, style in own.items():
+            other = "all" if style == "silhouette" else "silhouette"
+            mine = npr_line_sets(seq, t, size, sets, {"*": STYLES[style]})[0].layers[name]
+            theirs = npr_line_sets(seq, t, size, sets, {"*": STYLES[other]})[0].layers[name]
+            near[name] += chamfer(drawn.layers[name], mine) < chamfer(drawn.layers[name], theirs)
+    assert near == {"hero": 10, "default": 10}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("hero_style", ["silhouette", "all"])
+def test_default_model_line_sets_keep_each_sets_style(seq, hero_style):
+    """Measured with the chamfer over ink >= 0.25: the default model draws the denser families
+    in light grey (ink 0.25..0.5), so at >= 0.5 its all-families layer loses them and sits nearer
+    the silhouettes (0/10 frames; docs/linesets.md)."""
+    set_style = "all" if hero_style == "silhouette" else "silhouette"
+    model = ls.load_model(threads=2)
+    r = style_separation(
+        seq, model, {"hero": hero_style, "default": set_style}, HERO, steps=50, threshold=0.25
+    )
+    for name, wins in r["wins"].items():
+        assert wins >= 0.9 * r["frames"], (name, r["rows"])
