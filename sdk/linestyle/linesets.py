@@ -482,8 +482,15 @@ def render_line_sets(
     from .keyframes import Keyframes
     from .render import RenderStats, hold_times, preset_code
 
+    from .errors import ConfigError
+
     sets = line_sets if isinstance(line_sets, LineSets) else LineSets(line_sets)
     size = tuple(size or model.size)
+    if size != tuple(model.size):
+        raise ConfigError(
+            f"line sets are drawn at the model's size ({model.size[0]}x{model.size[1]}) only, not "
+            f"{size[0]}x{size[1]}; drop --size (or render without --line-sets)"
+        )
     assignment = sets.assign(seq)
     where = str(seq.path)
     if keyframes is None and style is None:
