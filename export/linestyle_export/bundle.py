@@ -388,6 +388,11 @@ def export_bundle(
         (work / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")
         os.chmod(work, 0o755)  # mkdtemp makes it private
         _place(work, out, zip_bundle)
+    except OSError as exc:  # disk full or a vanished folder while writing the bundle's files
+        raise OutputError(
+            f"{out}: cannot write the bundle ({exc.strerror or exc}); free some space or choose "
+            "another output — nothing was replaced"
+        ) from None
     finally:
         shutil.rmtree(work, ignore_errors=True)
     log.info("bundle %s written in %.1f s", out, time.perf_counter() - t_start)

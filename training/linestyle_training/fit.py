@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from linestyle.errors import ConfigError, LineStyleError
+from linestyle.imaging import write_bytes
 
 from .configs import Config, get_config
 from .losses import discriminator_active, discriminator_losses, generator_losses
@@ -324,8 +325,8 @@ def fit(
         run.mkdir(parents=True, exist_ok=True)
         (run / "samples").mkdir(exist_ok=True)
         (run / "checkpoints").mkdir(exist_ok=True)
-        (run / "config.json").write_text(json.dumps(config.to_dict(), indent=2))
-        (run / "options.json").write_text(json.dumps(asdict(options), indent=2, default=str))
+        write_bytes(run / "config.json", json.dumps(config.to_dict(), indent=2))
+        write_bytes(run / "options.json", json.dumps(asdict(options), indent=2, default=str))
     val_batch = (
         source.validation_batch(min(4, config.batch_size), device)
         if hasattr(source, "validation_batch")

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import click
 from linestyle.cli import output_option
+from linestyle.imaging import write_bytes
 
 from .fit import _quiet, parse_budget
 
@@ -129,7 +130,7 @@ def adapt_command(shot, base, run, budget, steps, frames, camera, workers, threa
         "validation_l1": val,
         "bundle": str(bundle),
     }
-    (run / "adapt.json").write_text(json.dumps(summary, indent=2))
+    write_bytes(run / "adapt.json", json.dumps(summary, indent=2))
     if not _quiet():
         click.echo(
             f"adapted {shot} in {summary['total_seconds'] / 60:.1f} min "

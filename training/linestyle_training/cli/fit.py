@@ -8,6 +8,7 @@ from pathlib import Path
 
 import click
 from linestyle.cli import output_option
+from linestyle.imaging import write_bytes
 
 log = logging.getLogger(__name__)
 
@@ -161,7 +162,8 @@ def _report(result, run: Path) -> None:
             f"checkpoint {result.checkpoint}" + (f", best {result.best}" if result.best else ""),
             err=True,
         )
-    (run / "result.json").write_text(
+    write_bytes(
+        run / "result.json",
         json.dumps(
             {
                 "step": result.step,
@@ -172,7 +174,7 @@ def _report(result, run: Path) -> None:
                 "stopped_by": result.stopped_by,
             },
             indent=2,
-        )
+        ),
     )
 
 

@@ -90,8 +90,18 @@ def drawing_grid(
             draw.rectangle([x - 1, y - 1, x + tile, y + tile], outline=(190, 190, 190))
             if captions and i < len(captions) and j < len(captions[i]) and captions[i][j]:
                 draw.text((x + 2, y + tile + 1), captions[i][j], fill=(60, 60, 60), font=_font())
+    return _save(img, path)
+
+
+def _save(img, path) -> Path:
+    """Save a figure atomically (linestyle.imaging.atomic_write), format from the extension."""
+    from linestyle.imaging import atomic_write
+    from PIL import Image
+
     path = Path(path)
-    img.save(path)
+    fmt = Image.registered_extensions().get(path.suffix.lower(), "PNG")
+    with atomic_write(path) as handle:
+        img.save(handle, format=fmt)
     return path
 
 
@@ -201,9 +211,7 @@ def line_plot(
         for px, py in pts:
             ax.draw.ellipse([px - 2.5, py - 2.5, px + 2.5, py + 2.5], fill=c)
     ax.legend(list(series), colors)
-    path = Path(path)
-    ax.img.save(path)
-    return path
+    return _save(ax.img, path)
 
 
 def scatter_plot(
@@ -245,6 +253,4 @@ def scatter_plot(
             ax.draw.ellipse([sx - 5, sy - 5, sx + 5, sy + 5], outline=c, width=2)
             ax.draw.rectangle([ex - 4, ey - 4, ex + 4, ey + 4], outline=c, width=2)
     ax.legend(list(trajectories), colors)
-    path = Path(path)
-    ax.img.save(path)
-    return path
+    return _save(ax.img, path)

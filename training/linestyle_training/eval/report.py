@@ -28,6 +28,7 @@ import numpy as np
 import torch
 from linestyle.dataset import NPR_LABELS
 from linestyle.errors import ConfigError
+from linestyle.imaging import write_bytes
 
 from . import figures
 from . import metrics as M
@@ -604,8 +605,8 @@ def evaluate(
     shot.close()
     results["seconds"] = time.perf_counter() - started
     results["figures"] = figs
-    (out / "results.json").write_text(json.dumps(_jsonable(results), indent=2))
-    (out / "report.md").write_text(_markdown(results, roles))
+    write_bytes(out / "results.json", json.dumps(_jsonable(results), indent=2))
+    write_bytes(out / "report.md", _markdown(results, roles))
     say(f"report written to {out / 'report.md'} in {results['seconds']:.0f} s")
     return results
 
