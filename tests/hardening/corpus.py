@@ -866,6 +866,13 @@ def _restyle_opts(*opts):
     return make
 
 
+def _restyle_with_set(name: str, text: str):
+    def make(folder: Path):
+        return _restyle("plain.svg", _svg())(folder) + ["--set", str(_write(folder, name, text))]
+
+    return make
+
+
 def _npr_written(folder: Path, out: str) -> None:
     from linestyle.imaging import read_drawing
 
@@ -938,6 +945,12 @@ def cli_option_cases() -> list[Case]:
             "--time-budget",
         ),
     }
+    for name, text in (
+        ("style_set_deep", "[" * 100_000 + "]" * 100_000),
+        ("style_set_not_json", "{styles"),
+        ("style_set_huge_number", '{"styles": 1e999999}'),
+    ):
+        bad[name] = (_restyle_with_set(f"{name}.json", text), f"{name}.json")
     cases = [Case(f"cli/{name}", "cli", make, names=needle) for name, (make, needle) in bad.items()]
     cases += [
         Case("cli/ok_npr_width", "cli", _npr("--width", "1.5"), expect="ok", verify=_npr_written),
