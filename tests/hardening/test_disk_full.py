@@ -89,6 +89,9 @@ def test_full_disk_keeps_every_earlier_file(inputs, tmp_path, name):
     assert before, "the first run wrote nothing"
     _fails_cleanly(again, out, before, after_bytes=0)
     _fails_cleanly(again, out, before, after_bytes=200)
+    # Half of what the run writes: the disk fills in the middle (after some frames).
+    written = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
+    _fails_cleanly(again, out, before, after_bytes=written // 2)
     _fails_cleanly(again, out, before, after_bytes=None, at_fsync=True)
     code, err = _run(again)  # with space again, the same command works
     assert code == 0, err
