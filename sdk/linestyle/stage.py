@@ -674,11 +674,14 @@ class Sequence:
         t = float(t)
         if not math.isfinite(t):
             raise StageError(f"{self.path}: frame {t} is not a number; give a frame of the shot")
+        code = None
         if isinstance(self.time_codes, TimeCodes):
             code = self.time_codes.nearest(t)
             if code is not None:
                 return code
-        if not any(abs(t - tc) < 1e-6 for tc in self.time_codes):
+        if (code is None and isinstance(self.time_codes, TimeCodes)) or not any(
+            abs(t - tc) < 1e-6 for tc in self.time_codes
+        ):
             first, last = self.time_codes[0], self.time_codes[-1]
             raise StageError(
                 f"{self.path}: frame {_fmt_time(t)} is outside the shot "
