@@ -5,6 +5,7 @@ serialises concurrent writers."""
 from __future__ import annotations
 
 import os
+import shutil
 import threading
 from pathlib import Path
 
@@ -160,3 +161,28 @@ def test_sidecar_disk_full_keeps_every_keyframe(tmp_path, small_shot):
     assert sorted(load_keyframes(shot).times) == [0.0, 3.0]  # the failed save left no trace
     save_keyframes(shot, keys)
     assert sorted(load_keyframes(shot).times) == [0.0, 3.0, 5.0]
+
+
+def test_concurrent_cli_adds_keep_every_keyframe(tmp_path, small_shot):
+    """Four `linestyle keyframes add` processes at once (a studio save is the same lock): the
+    read-modify-write of each is serialised, so the sidecar ends with all four keyframes."""
+    import subprocess
+    import sys
+
+    from linestyle.usd import load_keyframes
+
+    shot = Path(shutil.copy(small_shot, tmp_path / "shot.usda"))
+    model = Path(__file__).resolve().parents[1] / "data" / "tiny_model"
+    procs = []
+    for t in range(4):
+        code = tmp_path / f"z{t}.npy"
+        np.save(code, np.full(32, float(t), np.float32))
+        cmd = [sys.executable, "-m", "linestyle", "-q", "keyframes", "add", str(shot), "--frame",
+               str(t), "--code", str(code), "--model", str(model)]  # fmt: skip
+        procs.append(subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True))
+    errors = [p.communicate(timeout=180)[1] for p in procs]
+    assert [p.returncode for p in procs] == [0] * 4, errors
+    keys = load_keyframes(shot)
+    assert sorted(keys.times) == [0.0, 1.0, 2.0, 3.0]
+    for k in keys:
+        assert np.allclose(k.code, k.time)

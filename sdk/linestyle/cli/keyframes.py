@@ -291,7 +291,7 @@ def add_command(
     """
     from ..errors import KeyframeError
     from ..keyframes import Keyframes, check_time_in_range, file_sha256
-    from ..usd import load_style, save_keyframes
+    from ..usd import load_style, save_keyframes, sidecar_lock
     from . import parse_size_option
 
     if (drawing is None) == (code_path is None):
@@ -329,15 +329,16 @@ def add_command(
         embed_size = size_wh or (style.settings.size if style and style.settings.size else None)
         embed_size = embed_size or tuple(int(v) for v in model.size)
         code, report, appearance = _embed(seq, t, drawing, model, embed_size, line_sets, set_key)
-        previous = keys.add(
-            t,
-            code,
+        add_args = dict(
+            t=t,
+            code=code,
             drawing=drawing.resolve(),
             drawing_hash=file_sha256(drawing),
             report=report,
             line_set=set_key,
             appearance=appearance,
         )
+        keys.add(**add_args)
         size_wh = size_wh or embed_size
     else:
         code = _read_code(code_path)
@@ -346,24 +347,33 @@ def add_command(
                 f"{code_path}: code has {code.reshape(-1).size} values but the model uses "
                 f"{int(model.z_dim)} (z_dim); embed the drawing with this model"
             )
+        add_args = dict(t=frame, code=code, line_set=set_key)
         try:
-            previous = keys.add(frame, code, line_set=set_key)
+            keys.add(**add_args)
         except KeyframeError as exc:
             raise KeyframeError(f"{code_path}: {exc}") from None
-    if ease is not None:
-        keys.ease = ease
-    if extrapolate is not None:
-        keys.extrapolate = extrapolate
-    path = save_keyframes(
-        stage,
-        keys,
-        sidecar,
-        model=model_path.resolve() if model_path is not None else None,
-        size=size_wh,
-        stroke_style=stroke_style,
-        camera=camera,
-        z_dim=int(model.z_dim) if model is not None else None,
-    )
+    # The read-modify-write of the sidecar under its lock, on what is stored *now*: a studio or
+    # another `keyframes add` that saved while this one was embedding keeps its keyframes.
+    with sidecar_lock(stage, sidecar):
+        fresh = (
+            load_style(stage, sidecar=sidecar) if (sidecar is None or sidecar.exists()) else None
+        )
+        keys = fresh.keyframes.copy() if fresh is not None else Keyframes()
+        previous = keys.add(**add_args)
+        if ease is not None:
+            keys.ease = ease
+        if extrapolate is not None:
+            keys.extrapolate = extrapolate
+        path = save_keyframes(
+            stage,
+            keys,
+            sidecar,
+            model=model_path.resolve() if model_path is not None else None,
+            size=size_wh,
+            stroke_style=stroke_style,
+            camera=camera,
+            z_dim=int(model.z_dim) if model is not None else None,
+        )
     verb = "replaced" if previous is not None else "added"
     of_set = f" of line set {display_name(set_key)}" if set_key else ""
     click.echo(
@@ -383,6 +393,13 @@ def remove_command(stage: Path, frame: float, line_set: str | None, sidecar: Pat
     Example:
       linestyle keyframes remove shot.usdc --frame 18
     """
+    from ..usd import sidecar_lock
+
+    with sidecar_lock(stage, sidecar):  # read-modify-write: one writer of the sidecar at a time
+        _remove(stage, frame, line_set, sidecar)
+
+
+def _remove(stage: Path, frame: float, line_set: str | None, sidecar: Path | None) -> None:
     from ..errors import KeyframeError
     from ..usd import load_style, save_keyframes
 
