@@ -756,6 +756,37 @@ def _resample_to(stroke: Stroke, n: int) -> np.ndarray:
     return resample([stroke], n)[0]
 
 
+def _carried_phase(state: dict, stroke: Stroke, phase0: float, period: float, motion) -> float:
+    """The dash phase of a tracked stroke, carried along it from frame to frame.
+
+    The pattern is laid from the stroke's start; when the start moves along the line (the
+    stroke grows or shrinks at that end between frames), the last frame's start, moved with the
+    motion vectors, is found on this frame's stroke at arc s* and the phase shifted by s*, so the
+    dashes stay where they were on the surface instead of sliding."""
+    from .coherence import warp_points
+
+    old = state.get("dash_start")
+    phase = state.get("dash_phase", phase0)
+    pts = stroke.points
+    if old is not None and len(pts) >= 2:
+        p = warp_points(np.asarray(old, np.float64)[None], motion)[0]
+        seg = np.diff(pts, axis=0)
+        ln = np.maximum((seg**2).sum(axis=1), 1e-12)
+        u = np.clip(((p - pts[:-1]) * seg).sum(axis=1) / ln, 0.0, 1.0)
+        d = np.linalg.norm(pts[:-1] + u[:, None] * seg - p, axis=1)
+        k = int(np.argmin(d))
+        arc = np.concatenate([[0.0], np.cumsum(np.sqrt(ln))])
+        s_star = arc[k] + u[k] * np.sqrt(ln[k])
+        if k == 0 and u[0] == 0.0:  # before the start: the stroke grew there
+            t0 = seg[0] / np.sqrt(ln[0])
+            s_star = float(min((p - pts[0]) @ t0, 0.0))
+        if d[k] <= 4.0 + 0.05 * arc[-1]:
+            phase = float(np.mod(phase - s_star, period))
+    state["dash_phase"] = phase
+    state["dash_start"] = pts[0].tolist()
+    return phase
+
+
 class AppearanceStyler:
     """Redraw every frame's strokes in the appearance of the keyframes around it.
 
@@ -804,7 +835,7 @@ class AppearanceStyler:
         self.tracker = StrokeTracker(boil=boil)
         self._restylers = []
         for app in self.appearances:
-            r = Restyler(None, k=k, inertia=inertia, boil=boil, n_points=n_points)
+            r = Restyler(None, k=k, inertia=inertia, boil=boil, n_points=n_points, residual=True)
             r.translator = app.translator()
             self._restylers.append(r)
         self._shadow: list[dict] = [{} for _ in items]
@@ -917,7 +948,7 @@ class AppearanceStyler:
                 s = Stroke(xyw[:, :2], np.maximum(xyw[:, 2], 0.05), id=src.id, family=src.family)
             s = apply_envelope(s, np.clip(start, 0, 1.5), np.clip(end, 0, 1.5))
             if on > 0.5 and off > 0.5:
-                phase = track.state.setdefault("dash_phase", float(phase0))
+                phase = _carried_phase(track.state, s, float(phase0), on + off, motion)
                 out.extend(dash_stroke(s, on, off, phase))
             else:
                 out.append(s)

@@ -110,6 +110,9 @@ class Restyler:
         the fresh nearest set (plus ¼ px RMS)
     inertia : weight of last frame's style offset of a tracked stroke (0: none; see above)
     soft : use the translator's soft neighbour weighting instead of sticky neighbours
+    residual : output = input + Σ xᵢ (targetᵢ − sourceᵢ) instead of Freeman's Σ xᵢ targetᵢ — the
+        same where the K nearest fit the input exactly, but the fit's residual (which changes
+        from frame to frame) stays out of the output (keyframe appearances use it)
     radius, min_overlap : matching tolerances (:func:`~linestyle.strokes.coherence.match_strokes`)
     n_points : points per output stroke piece
     vectorise_options : keyword arguments of :func:`~linestyle.strokes.vectorise.vectorise`
@@ -133,6 +136,7 @@ class Restyler:
         inertia: float = 0.5,
         soft: float | None = None,
         vectorise_options: dict | None = None,
+        residual: bool = False,
     ):
         if mode not in MODES:
             raise StrokeError(
@@ -151,6 +155,7 @@ class Restyler:
         self.rcond = float(rcond)
         self.inertia = float(np.clip(inertia, 0.0, 0.95))
         self.soft = soft
+        self.residual = bool(residual)
         self.vectorise_options = dict(vectorise_options or {})
         self.translator = (
             get_translator(source, target, style_set, n_control) if target is not None else None
@@ -260,7 +265,19 @@ class Restyler:
                     x[rows[stay]] = xk[stay]
             if self.mode == "nearest":
                 x = np.ones((len(idx), 1))
-            translated = (x[:, None, :] @ tr.target_vectors[idx])[:, 0]
+            if self.residual:
+                # Input + the neighbours' style deltas: the fit residual stays out of the output.
+                delta = tr.target_vectors[idx] - tr.source_vectors[idx]
+                translated = vectors + (x[:, None, :] @ delta)[:, 0]
+                # Widths are not sizes: the weights also scale the neighbours to the input's
+                # length (Σx ≠ 1), which must not scale the pen. Thickness deltas are averaged.
+                total = x.sum(axis=1, keepdims=True)
+                total = np.where(np.abs(total) < 0.25, np.sign(total) * 0.25 + (total == 0), total)
+                translated[:, 2::3] = (
+                    vectors[:, 2::3] + (x[:, None, :] @ delta[:, :, 2::3])[:, 0] / total
+                )
+            else:
+                translated = (x[:, None, :] @ tr.target_vectors[idx])[:, 0]
             for i in np.flatnonzero(live):
                 sel = owner == i
                 tracks[i].state["neighbours"] = idx[sel].copy()
