@@ -39,7 +39,7 @@ import numpy as np  # noqa: E402
 from linestyle.embed import keyframe_appearance  # noqa: E402
 from linestyle.metrics import flicker  # noqa: E402
 from linestyle.strokes.appearance import AppearanceStyler, _arc, dash_stroke, learn_appearance  # noqa: E402
-from linestyle.strokes.bspline import Stroke, fit_bspline, resample  # noqa: E402
+from linestyle.strokes.bspline import fit_bspline, resample  # noqa: E402
 from linestyle.strokes.pipeline import SequenceMotion  # noqa: E402
 from linestyle.strokes.render import rasterise  # noqa: E402
 from linestyle.strokes.translation import translate  # noqa: E402
