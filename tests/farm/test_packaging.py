@@ -193,3 +193,21 @@ def test_make_docs_builds_the_api_reference(tmp_path):
     assert "## `render(seq, model, keyframes=None" in render_page
     assert "/work/" not in "".join(p.read_text() for p in tmp_path.glob("*.md"))
     assert "docs/api/index.md" in (ROOT / "README.md").read_text()
+
+
+def test_one_meaning_per_option_name_old_spellings_warn(tmp_path):
+    from click.testing import CliRunner
+    from linestyle.cli import main
+
+    runner = CliRunner()
+    help_maps = runner.invoke(main, ["maps", "--help"]).output
+    assert "--every" in help_maps and "--step" not in help_maps  # --step means "hold" (render)
+    help_restyle = runner.invoke(main, ["restyle", "--help"]).output
+    assert "--style-set" in help_restyle and "--set " not in help_restyle  # --set: config fields
+    args = ["maps", SHOT, "-o", tmp_path / "m", "--frames", "0:4", "--size", "32", "--no-preview"]
+    res = runner.invoke(main, [str(a) for a in args] + ["--step", "2", "--json"])
+    assert res.exit_code == 0, res.output
+    assert "warning: --step is deprecated and will be removed; use --every" in res.stderr
+    assert len(list((tmp_path / "m").glob("maps_*.npz"))) == 3  # frames 0, 2, 4
+    # --json: the result alone on stdout, machine-readable
+    assert json.loads(res.stdout)["frames"] == [0.0, 2.0, 4.0]

@@ -212,6 +212,23 @@ def progress(iterable=None, label: str = "", length: int | None = None):
     )
 
 
+def deprecated_alias(old: str, new: str, dest: str, **kwargs):
+    """A hidden ``old`` spelling of option ``new`` kept for one release: its value arrives in the
+    command as ``dest`` (default None); :func:`use_alias` merges it and warns on stderr."""
+    return click.option(old, dest, default=None, hidden=True, **kwargs)
+
+
+def use_alias(value, alias, old: str, new: str, default=None):
+    """``value`` of ``new``, or the deprecated ``old`` spelling's ``alias`` when only that was given
+    (a one-line deprecation note on stderr)."""
+    if alias is None:
+        return value
+    click.echo(f"warning: {old} is deprecated and will be removed; use {new}", err=True)
+    if value is not None and value != default and value != alias:
+        raise click.UsageError(f"{old} (deprecated) and {new} disagree; give {new} only")
+    return alias
+
+
 json_option = click.option(
     "--json", "as_json", is_flag=True, help="Print the result as JSON on stdout."
 )

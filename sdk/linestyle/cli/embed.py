@@ -11,9 +11,10 @@ from . import (
     POSITIVE,
     THREADS,
     camera_option,
+    echo_result,
+    json_option,
     model_option,
     output_option,
-    quiet,
     renderer_option,
     subdivide_option,
 )
@@ -47,6 +48,7 @@ from . import (
     "--time-budget", default=None, type=POSITIVE, help="Seconds; keep the best code so far."
 )
 @click.option("--threads", default=0, type=THREADS, help="ONNX Runtime threads (0: all cores).")
+@json_option
 def embed_command(
     stage,
     t,
@@ -60,6 +62,7 @@ def embed_command(
     time_budget,
     threads,
     subdivide="auto",
+    as_json=False,
 ):
     """Embed DRAWING, drawn over frame T of STAGE, into the model's style space.
 
@@ -94,12 +97,22 @@ def embed_command(
     recon = model.generate(g, z, maps.data)
     recon_path = output.with_name(output.stem + ".recon.png")
     write_drawing(recon_path, recon)
-    if not quiet():
-        click.echo(
-            f"{output}: loss {report.z0_loss:.4g} (StyleNet) -> {report.final_loss:.4g} "
-            f"({100 * report.improvement:.0f}% lower) in {report.iterations} iterations, "
-            f"{report.evaluations} evaluations, {report.seconds:.1f} s; reconstruction {recon_path}"
-        )
+    echo_result(
+        f"{output}: loss {report.z0_loss:.4g} (StyleNet) -> {report.final_loss:.4g} "
+        f"({100 * report.improvement:.0f}% lower) in {report.iterations} iterations, "
+        f"{report.evaluations} evaluations, {report.seconds:.1f} s; reconstruction {recon_path}",
+        {
+            "output": str(output),
+            "reconstruction": str(recon_path),
+            "frame": float(t),
+            "z0_loss": float(report.z0_loss),
+            "final_loss": float(report.final_loss),
+            "iterations": int(report.iterations),
+            "evaluations": int(report.evaluations),
+            "seconds": float(report.seconds),
+        },
+        as_json,
+    )
 
 
 command = embed_command

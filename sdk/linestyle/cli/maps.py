@@ -12,13 +12,16 @@ import click
 from ..errors import OutputError
 from . import (
     camera_option,
+    deprecated_alias,
+    echo_result,
     frames_option,
+    json_option,
     output_option,
     parse_size_option,
     progress,
-    quiet,
     renderer_option,
     subdivide_option,
+    use_alias,
 )
 
 log = logging.getLogger(__name__)
@@ -38,12 +41,14 @@ def frame_stem(t: float) -> str:
 @output_option("Output folder (created).", "out")
 @frames_option
 @click.option(
-    "--step",
+    "--every",
     default=1,
     show_default=True,
     type=click.IntRange(1, 1000),
-    help="Every n-th frame of the range.",
+    metavar="N",
+    help="Every N-th frame of the range.",
 )
+@deprecated_alias("--step", "--every", "step_alias", type=click.IntRange(1, 1000))
 @click.option(
     "--size", default="256", show_default=True, metavar="N|WxH", help="Map size in pixels."
 )
@@ -64,11 +69,12 @@ def frame_stem(t: float) -> str:
     help="Also store face ids, barycentrics, raw depth and motion vectors per frame.",
 )
 @click.option("--no-preview", is_flag=True, help="Skip the per-frame preview PNGs.")
+@json_option
 def maps_command(
     stage: Path,
     out: Path,
     frames: str | None,
-    step: int,
+    every: int,
     size: str,
     camera: str | None,
     prim: str | None,
@@ -77,6 +83,8 @@ def maps_command(
     visibility: bool,
     no_preview: bool,
     subdivide: str = "auto",
+    step_alias: int | None = None,
+    as_json: bool = False,
 ) -> None:
     """Write the geometry maps (N·V, depth, DwKr, κ1⁺, κ1⁻, q1) of a shot.
 
@@ -112,7 +120,7 @@ def maps_command(
             raise MapsError(f"{norm_path}: not a normalisation JSON ({exc})") from None
 
     seq = open_stage(stage, camera=camera, prim=prim, subdivide=subdivide)
-    times = seq.select(frames, step)
+    times = seq.select(frames, use_alias(every, step_alias, "--step", "--every", 1))
     # Read every frame before writing anything: a broken frame (NaN points, bad topology) refuses
     # the whole run instead of leaving half a shot behind.
     for t in times:
@@ -143,11 +151,18 @@ def maps_command(
             json.dump(norm.to_dict(), handle, indent=2)
         backend = maker.rasterizer.backend
     elapsed = time.perf_counter() - start
-    if not quiet():
-        click.echo(
-            f"wrote {len(times)} frame(s) of maps to {out} ({size_wh[0]}x{size_wh[1]}, {backend}, "
-            f"{1000 * elapsed / max(len(times), 1):.0f} ms/frame)"
-        )
+    echo_result(
+        f"wrote {len(times)} frame(s) of maps to {out} ({size_wh[0]}x{size_wh[1]}, {backend}, "
+        f"{1000 * elapsed / max(len(times), 1):.0f} ms/frame)",
+        {
+            "output": str(out),
+            "frames": [float(t) for t in times],
+            "size": list(size_wh),
+            "renderer": backend,
+            "seconds": round(elapsed, 3),
+        },
+        as_json,
+    )
 
 
 command = maps_command

@@ -6,7 +6,16 @@ from pathlib import Path
 
 import click
 
-from . import POSITIVE, FiniteFloat, output_option, subdivide_option
+from . import (
+    POSITIVE,
+    FiniteFloat,
+    deprecated_alias,
+    echo_result,
+    json_option,
+    output_option,
+    subdivide_option,
+    use_alias,
+)
 
 
 @click.command("restyle")
@@ -22,11 +31,14 @@ from . import POSITIVE, FiniteFloat, output_option, subdivide_option
 )
 @click.option("-k", default=6, show_default=True, type=click.IntRange(1, 64), help="Nearest lines.")
 @click.option(
-    "--set",
+    "--style-set",
     "style_set",
     default=None,
     type=click.Path(dir_okay=False, path_type=Path),
     help="Style-set JSON (default: the shipped synthetic set: generic, jaggy, brushy).",
+)
+@deprecated_alias(
+    "--set", "--style-set", "set_alias", type=click.Path(dir_okay=False, path_type=Path)
 )
 @click.option(
     "--mode",
@@ -65,6 +77,7 @@ from . import POSITIVE, FiniteFloat, output_option, subdivide_option
 )
 @click.option("--camera", default=None, metavar="PRIM", help="With --stage: the camera prim.")
 @subdivide_option
+@json_option
 def command(
     source_path: Path,
     target: str,
@@ -81,6 +94,8 @@ def command(
     stage_path: Path | None,
     camera: str | None,
     subdivide: str = "auto",
+    set_alias: Path | None = None,
+    as_json: bool = False,
 ) -> None:
     """Vectorise IN (a PNG, an SVG, or a folder of frame PNGs) and redraw its strokes in STYLE.
 
@@ -95,13 +110,14 @@ def command(
       linestyle restyle lines.svg --to jaggy -k 4 -o jaggy.png
       linestyle restyle out/walk/ --to brushy -o out/walk_brushy/ --preview walk_brushy.gif
       linestyle restyle out/walk/ --to jaggy -o out/walk_jaggy/ --stage shot.usd
-      linestyle restyle sketch.png --to mine --set my_styles.json -o mine.svg
+      linestyle restyle sketch.png --to mine --style-set my_styles.json -o mine.svg
     """
     from ..errors import DrawingError, OutputError
     from ..imaging import atomic_write, write_drawing
     from ..strokes import load_style_set, rasterise, render_svg
     from ..strokes.pipeline import Restyler, frame_images, read_strokes
 
+    style_set = use_alias(style_set, set_alias, "--set", "--style-set")
     ss = load_style_set(style_set)
     ss.style(source)
     ss.style(target)
@@ -128,7 +144,11 @@ def command(
                 handle.write(render_svg(out, size))
         else:
             write_drawing(output, rasterise(out, size))
-        click.echo(f"wrote {output}: {len(out)} strokes in style {target!r}", err=True)
+        echo_result(
+            f"wrote {output}: {len(out)} strokes in style {target!r}",
+            {"output": str(output), "strokes": len(out), "style": target, "size": list(size)},
+            as_json,
+        )
         return
 
     kinds = {f.strip().lower() for f in formats.split(",") if f.strip()}
@@ -173,8 +193,15 @@ def command(
         from .render import _write_preview
 
         _write_preview(preview, drawings, fps)
-    click.echo(
+    echo_result(
         f"wrote {len(files)} frames ({n_strokes} strokes) in style {target!r} to {output}"
         + (f"; preview {preview}" if preview else ""),
-        err=True,
+        {
+            "output": str(output),
+            "frames": len(files),
+            "strokes": n_strokes,
+            "style": target,
+            "preview": str(preview) if preview else None,
+        },
+        as_json,
     )

@@ -11,11 +11,13 @@ from contextlib import contextmanager
 import click
 from linestyle.cli import (
     camera_option,
+    deprecated_alias,
     frames_option,
     parse_size_option,
     quiet,
     renderer_option,
     size_option,
+    use_alias,
 )
 
 log = logging.getLogger(__name__)
@@ -80,12 +82,14 @@ class _Bar:
 @size_option
 @frames_option
 @click.option(
-    "--step",
+    "--every",
     default=1,
     show_default=True,
     type=click.IntRange(1),
+    metavar="N",
     help="Every N-th frame of the range.",
 )
+@deprecated_alias("--step", "--every", "step_alias", type=click.IntRange(1))
 @click.option(
     "--workers",
     default=1,
@@ -127,7 +131,7 @@ def command(
     output,
     size,
     frames,
-    step,
+    every,
     workers,
     shard,
     camera,
@@ -137,6 +141,7 @@ def command(
     keep_layers,
     preview,
     source,
+    step_alias=None,
 ):
     """Make the training set of one or more shots: per frame the six geometry maps, the 64 NPR
     drawings (contours with one of 4 levels each of suggestive contours, ridges and valleys, and
@@ -161,7 +166,7 @@ def command(
         stages,
         size=size,
         frames=frames,
-        step=step,
+        step=use_alias(every, step_alias, "--step", "--every", 1),
         camera=camera,
         prim=prim,
         renderer=renderer,
