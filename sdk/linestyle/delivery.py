@@ -3,15 +3,17 @@
 The learned model works at its bundle's resolution ``R`` (256²). A delivery frame of ``W × H`` is made
 in three steps:
 
-1. **Working resolution** (:func:`working_size`): the frame scaled so that its *short side* is ``R`` —
-   a subject framed to fill the frame's height, as the training shots' characters fill theirs, is
-   seen at the pixel density the model was trained at, whatever the aspect (384×256 stays 384×256;
-   1920×1080 works at 455×256). The maps are made at that size through the shot camera with USD's
-   film fit, with the shot-wide normalisation (DESIGN §4).
-2. **Tiles** (:func:`tile_origins`, :func:`generate_tiled`): the model runs on ``R × R`` tiles of the
-   working maps that overlap by :data:`OVERLAP` px (more than the generator's effective receptive
-   field near a seam); tiles are cross-faded with linear ramps over the overlap. A square working
-   frame is a single tile — exactly the model's own output.
+1. **Working resolution** (:func:`working_size`): the delivery frame at the pixel density the model
+   was trained at. Training frames film-fit the shot camera's aperture into the model's square, so
+   the larger authored aperture spans ``R`` pixels; the working frame is the delivery window (the
+   aperture film-fitted to ``W × H``) at that density — a 36×24 camera delivered at 1920×1080 works
+   at 303×171, at 384×256 at 256×171. The maps are made at that size through the shot camera
+   (USD's film fit) with the shot-wide normalisation (DESIGN §4).
+2. **Tiles** (:func:`tile_origins`, :func:`generate_tiled`): the working maps are padded with
+   background to at least ``R`` a side and the model runs on ``R × R`` tiles that overlap by at
+   least :data:`OVERLAP` px, cross-faded with linear ramps over the overlap (measured on Spot at
+   1080p: 57 px overlaps, mean |A − B| 0.09 on ink of 0.57, < 1 % of the ink pixels decided
+   differently by the two tiles).
 3. **Delivery** (:func:`deliver`): the working drawing is vectorised (the model selects the lines)
    and its strokes are scaled to ``W × H``, each point snapped to the nearest line computed from the
    mesh *at delivery resolution* (:func:`linestyle.npr.extract`: contours, suggestive contours,
@@ -20,9 +22,9 @@ in three steps:
    (:func:`linestyle.strokes.render.rasterise`) with the pen width the model drew in its own pixels.
    No upscaled blur.
 
-Keyframe drawings go through the same transform: conformed to the working
-size with the camera's fit rule, then the ``R × R`` tile holding the most ink is embedded
-(:func:`keyframe_inputs`).
+Keyframe drawings go through the same transform as the training frames: conformed to the model's
+square with the camera's fit rule (what ``linestyle embed`` does), so they are embedded at the same
+density as the frames are generated.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ __all__ = [
     "SNAP_RADIUS",
     "check_size",
     "deliver",
-    "keyframe_inputs",
+    "pad_to_tiles",
     "generate_tiled",
     "snap_points",
     "tile_origins",
@@ -45,7 +47,7 @@ __all__ = [
 ]
 
 MAX_SIZE = 4096  # px on a side
-OVERLAP = 64  # px of the working frame shared by neighbouring tiles
+OVERLAP = 48  # px of the working frame (at least) shared by neighbouring tiles
 SNAP_RADIUS = 2.0  # working px: how far a stroke point may move onto a mesh line
 SNAP_FAMILIES = ("contours", "suggestive", "ridges", "valleys", "apparent", "creases")
 
@@ -62,12 +64,40 @@ def check_size(size: tuple[int, int], where: str = "") -> tuple[int, int]:
     return width, height
 
 
-def working_size(size: tuple[int, int], model_size: tuple[int, int]) -> tuple[int, int]:
-    """The frame at the model's pixel density: its short side at the model's resolution."""
+def working_size(
+    size: tuple[int, int], model_size: tuple[int, int], camera=None
+) -> tuple[int, int]:
+    """The delivery frame at the pixel density the model was trained at.
+
+    Training frames are the shot camera's aperture film-fitted into the model's square, so the
+    larger authored aperture spans ``R`` pixels: ``ρ = R / max(aperture)`` pixels per aperture unit.
+    The delivery frame's window (the aperture film-fitted to ``size``'s aspect) at that density is
+    the working frame: a 36×24 camera delivered at 1920×1080 works at 303×171, one delivered at
+    256×256 at exactly the model's frame. Without a camera: the short side at ``R``.
+    """
     width, height = (int(v) for v in size)
     res = int(min(model_size))
-    scale = res / min(width, height)
-    return max(res, int(round(width * scale))), max(res, int(round(height * scale)))
+    if camera is None:
+        scale = res / min(width, height)
+        return max(16, int(round(width * scale))), max(16, int(round(height * scale)))
+    hap, vap = float(camera.horizontal_aperture), float(camera.vertical_aperture)
+    aspect = width / height
+    if hap / vap > aspect:  # CameraUtil fit: the smaller side grows
+        win_h, win_v = hap, hap / aspect
+    else:
+        win_h, win_v = vap * aspect, vap
+    density = res / max(hap, vap)
+    return max(16, int(round(win_h * density))), max(16, int(round(win_v * density)))
+
+
+def pad_to_tiles(maps: np.ndarray, tile: int) -> np.ndarray:
+    """Working maps (C, h, w) padded with background (zeros) to at least ``tile`` a side."""
+    c, h, w = maps.shape
+    if h >= tile and w >= tile:
+        return maps
+    out = np.zeros((c, max(h, tile), max(w, tile)), maps.dtype)
+    out[:, :h, :w] = maps
+    return out
 
 
 def tile_origins(work: tuple[int, int], tile: int, overlap: int = OVERLAP) -> list[tuple[int, int]]:
@@ -134,6 +164,8 @@ def blend_tiles(drawings: np.ndarray, origins, weights, work: tuple[int, int]) -
 def generate_tiled(model, maps: np.ndarray, z: np.ndarray, g_tiles=None) -> np.ndarray:
     """One drawing ``(h, w)`` of working-size maps ``(6, h, w)`` with code ``z``, tile by tile."""
     tile = int(model.resolution)
+    h, w = maps.shape[1:]
+    maps = pad_to_tiles(maps, tile)
     work = (maps.shape[2], maps.shape[1])
     origins = tile_origins(work, tile)
     crops = crop_tiles(maps, origins, tile)
@@ -142,33 +174,7 @@ def generate_tiled(model, maps: np.ndarray, z: np.ndarray, g_tiles=None) -> np.n
     zz = np.repeat(np.asarray(z, np.float32)[None], len(origins), 0)
     out = model.generate(g_tiles, zz, crops if getattr(model, "needs_maps", True) else None)
     out = np.asarray(out, np.float32).reshape(len(origins), tile, tile)
-    return blend_tiles(out, origins, tile_weights(origins, work, tile), work)
-
-
-def keyframe_inputs(drawing: np.ndarray, maps, tile: int):
-    """The embedding inputs of a working-size keyframe: the ``tile²`` drawing window with the most
-    ink and the matching :class:`~linestyle.maps.GeometryMaps` window (the frame's own maps when it
-    is already the model's size)."""
-    import dataclasses
-
-    data = maps.data if hasattr(maps, "data") else np.asarray(maps)
-    h, w = drawing.shape
-    if (h, w) == (tile, tile):
-        return drawing, maps
-    origins = tile_origins((w, h), tile, overlap=tile // 2)
-    ink = [float(drawing[y : y + tile, x : x + tile].sum()) for x, y in origins]
-    x, y = origins[int(np.argmax(ink))]
-    window = drawing[y : y + tile, x : x + tile]
-    if not hasattr(maps, "data"):
-        return window, data[:, y : y + tile, x : x + tile]
-    cropped = dataclasses.replace(
-        maps,
-        data=np.ascontiguousarray(data[:, y : y + tile, x : x + tile]),
-        mask=maps.mask[y : y + tile, x : x + tile],
-        size=(tile, tile),
-        visibility=None,
-    )
-    return window, cropped
+    return blend_tiles(out, origins, tile_weights(origins, work, tile), work)[:h, :w]
 
 
 # -- delivery size -----------------------------------------------------------------------------

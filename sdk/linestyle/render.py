@@ -109,7 +109,7 @@ class GeometryCache:
         self, t: float, z: np.ndarray, stats: RenderStats | None = None
     ) -> np.ndarray:
         """The drawing of a working frame larger than the model, tile by tile (g per tile cached)."""
-        from .delivery import crop_tiles, generate_tiled, tile_origins
+        from .delivery import crop_tiles, generate_tiled, pad_to_tiles, tile_origins
 
         t0 = _time.perf_counter()
         maps = self.maps(t)
@@ -118,8 +118,9 @@ class GeometryCache:
         g = self._g.get(key)
         if g is None and getattr(self.model, "uses_geometry", True):
             tile = int(self.model.resolution)
-            origins = tile_origins((maps.shape[2], maps.shape[1]), tile)
-            g = self._g[key] = self.model.encode_geometry(crop_tiles(maps, origins, tile))
+            canvas = pad_to_tiles(maps, tile)
+            origins = tile_origins((canvas.shape[2], canvas.shape[1]), tile)
+            g = self._g[key] = self.model.encode_geometry(crop_tiles(canvas, origins, tile))
         t2 = _time.perf_counter()
         out = generate_tiled(self.model, maps, z, g_tiles=g)
         if stats is not None:
@@ -222,7 +223,7 @@ def render(
     size = check_size(tuple(size or model.size))
     # Any size: the model works at its own pixel density (the working size, tiled) and the frame is
     # drawn at ``size`` from the vectorised strokes, snapped to the mesh's lines (linestyle.delivery).
-    work = working_size(size, model.size)
+    work = working_size(size, model.size, seq.camera(seq.time_codes[0]))
     tiled = work != tuple(model.size)
     keys = resolve_keyframes(seq, model, keyframes, style)
     keys.check_z_dim(model.z_dim, str(model.path))

@@ -46,7 +46,6 @@ def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path |
 
     import numpy as np
 
-    from ..delivery import keyframe_inputs, working_size
     from ..imaging import atomic_write
     from ..keyframes import Keyframes
     from ..maps import MapMaker
@@ -54,10 +53,9 @@ def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path |
 
     keys = Keyframes()
     maker = None
-    # keyframes are embedded at the model's pixel density: the frame at the working size, its
-    # model-sized window with the most ink (linestyle.delivery)
-    work = working_size(size, model.size)
-    res = int(model.resolution)
+    # keyframes are embedded as the model was trained: the drawing and the maps film-fitted into the
+    # model's square (the same pixel density as the delivery's working frames, linestyle.delivery)
+    work = tuple(model.size)
     for t, path in pairs:
         t = seq.check_time(t)
         if not Path(path).is_file():
@@ -73,7 +71,8 @@ def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path |
             from ..imaging import read_drawing
 
             maker = maker or MapMaker(seq, work, renderer=renderer)
-            drawing, maps = keyframe_inputs(read_drawing(path, size=work), maker.maps(t), res)
+            maps = maker.maps(t)
+            drawing = read_drawing(path, size=work)
             z, rep = model.embed(drawing, maps)
             if report is not None:
                 report(t, path, rep)
@@ -88,8 +87,8 @@ def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path |
             from ..imaging import read_drawing
 
             maker = maker or MapMaker(seq, work, renderer=renderer)
-            if maps is None or drawing is None:
-                drawing, maps = keyframe_inputs(read_drawing(path, size=work), maker.maps(t), res)
+            maps = maps if maps is not None else maker.maps(t)
+            drawing = drawing if drawing is not None else read_drawing(path, size=work)
             app = keyframe_appearance(model, drawing, maps, z)
             appearance = app.to_dict()
             log.info("%s: stroke appearance %s", path, app.summary())

@@ -94,11 +94,16 @@ def test_sizes_beyond_4096_are_one_line(tmp_path):
 
 def test_tiles_cover_the_working_frame_and_cross_fade_to_one():
     from linestyle.delivery import tile_origins, tile_weights, working_size
+    from linestyle.stage import Camera
 
-    assert working_size((1920, 1080), (256, 256)) == (455, 256)
-    assert working_size((384, 256), (256, 256)) == (384, 256)
-    assert working_size((256, 1024), (256, 256)) == (256, 1024)
-    for work in [(455, 256), (384, 256), (256, 1024), (1000, 700)]:
+    cam = Camera(np.eye(4), 50.0, 36.0, 24.0)  # a 3:2 back: training frames fit 36 mm into 256 px
+    assert working_size((256, 256), (256, 256), cam) == (256, 256)  # the model's own frame
+    assert working_size((1920, 1080), (256, 256), cam) == (303, 171)
+    assert working_size((384, 256), (256, 256), cam) == (256, 171)
+    assert working_size((256, 1024), (256, 256), cam) == (256, 1024)
+    wide = Camera(np.eye(4), 50.0, 36.0, 20.25)
+    assert working_size((1920, 1080), (256, 256), wide) == (256, 144)
+    for work in [(455, 256), (384, 256), (256, 1024), (1000, 700), (303, 256)]:
         origins = tile_origins(work, 256)
         cover = np.zeros(work[::-1])
         for (x, y), w in zip(origins, tile_weights(origins, work, 256), strict=True):
