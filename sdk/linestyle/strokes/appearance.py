@@ -41,7 +41,8 @@ Direction
 Dashes
     The keyframe's ink is sampled along each pair's artist sub-curve; interior on/off runs give
     the dash pattern (median ``dash_on`` / ``dash_off`` px) and its ``dash_phase`` at the run
-    start. A line is dashed when gaps cover ≥ 10 % of paired runs with at least three gaps.
+    start. A line is dashed when gaps cover ≥ 10 % of paired runs with at least three gaps and
+    the pattern is regular (coefficient of variation ≤ 0.5 for gaps, ≤ 0.6 for dashes).
 Jitter and darkness
     ``jitter`` is the RMS high-frequency normal offset of the artist's strokes about their generic
     lines (px); ``darkness`` the median ink level on the artist's strokes (1 = black).
@@ -725,7 +726,13 @@ def learn_appearance(
     if jit:
         app.jitter = float(np.sqrt(np.mean(np.concatenate(jit) ** 2)))
     n_gaps = len(off_runs)
-    if n_gaps >= 3 and run_total > 0 and gap_total / run_total >= 0.1 and on_runs:
+
+    def cv(v):
+        return float(np.std(v) / max(np.mean(v), 1e-9)) if len(v) else np.inf
+
+    # Dashes are a regular pattern; the gaps a thin wobbly line leaves in the sampling are not.
+    regular = cv(off_runs) <= 0.5 and cv(on_runs) <= 0.6
+    if n_gaps >= 3 and run_total > 0 and gap_total / run_total >= 0.1 and on_runs and regular:
         app.dash_on = float(np.median(on_runs))
         app.dash_off = float(np.median(off_runs))
         period = app.dash_on + app.dash_off
@@ -868,7 +875,16 @@ class AppearanceStyler:
             for s in strokes
         ]
         out = r._translate(local, mine)
-        out = [self._bounded(app, i, o) for i, o in zip(local, out)]
+        # Cheap batched check first; only strokes over the bound are corrected point by point.
+        live = [i for i, (a, b) in enumerate(zip(local, out)) if a.length > 0 and b.length > 0]
+        if live:
+            a = resample([local[i] for i in live], 64)[..., :2]
+            b = resample([out[i] for i in live], 64)[..., :2]
+            rms = np.sqrt(((b - a) ** 2).sum(-1).mean(axis=1))
+            cap = self._offset_bound(app)
+            for i, r_ in zip(live, rms):
+                if r_ > 0.9 * cap:
+                    out[i] = self._bounded(app, local[i], out[i])
         if len(shadow) > 4 * len(tracks) + 256:  # forget tracks that ended
             live = {t.id for t in tracks}
             for tid in [tid for tid in shadow if tid not in live]:
