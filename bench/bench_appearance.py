@@ -168,7 +168,9 @@ def run_shot(name, stage_path, model, t0, size, figures, embed_steps):
                 r["dash_period"] = round(period, 2)
                 r["dash_duty"] = round(back.dash_on / period, 2) if period > 0 else 0.0
                 r["as_generated_dashed"] = learn_appearance(gen[t], gen[t]).dashed
-            if case in ("jaggy", "brushy"):
+            if case in ("jaggy", "brushy") and len(out_strokes[t]) != len(inputs[t]):
+                r["nearer_own_style"] = "n/a (keyframe read as dashed)"
+            elif case in ("jaggy", "brushy"):
                 other = "brushy" if case == "jaggy" else "jaggy"
                 src = [s for s in inputs[t]]
                 mine = centred(out_strokes[t])
