@@ -49,7 +49,13 @@ def info(
     ]
     for m in summary["meshes"]:
         lines.append(f"          {m['path']}: {m['vertices']} v, {m['triangles']} tris")
-    lines.append(f"cameras   {', '.join(summary['cameras']) or 'none'}; using {summary['camera']}")
+    source = summary.get("camera_source")
+    lines.append(
+        f"cameras   {', '.join(summary['cameras']) or 'none'}; using {summary['camera']}"
+        + (f" ({source})" if source and source not in ("automatic", "ambiguous") else "")
+    )
+    if summary.get("meters_per_unit") not in (None, 1.0):
+        lines.append(f"units     metersPerUnit {summary['meters_per_unit']:g}")
     for w in summary["warnings"]:
         lines.append(f"warning   {w}")
     click.echo("\n".join(lines))
