@@ -73,8 +73,9 @@ def addon(tmp_path_factory):
     assert result == {"FINISHED"}
     prefs = bpy.context.preferences.addons[ADDON].preferences
     prefs.sdk_path = str(ROOT / "sdk")
-    prefs.embed_seconds = 3.0
-    prefs.embed_steps = 25
+    # A step budget, not a time budget: the same embedding on a loaded machine as on an idle one.
+    prefs.embed_seconds = 600.0
+    prefs.embed_steps = 12
     mod = importlib.import_module(ADDON)
     return type(
         "Addon",
@@ -92,6 +93,7 @@ def scene(addon, tmp_path_factory):
     scene, body, rig = demo_scene.build_scene(frames=48, resolution=(320, 240))
     scene.linestyle.output_dir = str(tmp_path_factory.mktemp("frames"))
     scene.linestyle.sidecar_dir = str(tmp_path_factory.mktemp("sidecar"))
+    importlib.import_module(f"{ADDON}.host").sdk()  # the SDK (and Blender's pxr) importable
     return scene
 
 
@@ -473,7 +475,7 @@ def test_keyframe_style_is_used(addon, scene, tmp_path):
     session = addon.shot.SESSION
     styles = {
         "silhouette": (["contours"], 1),
-        "all": (["contours", "suggestive", "ridges", "valleys", "apparent"], 0),
+        "all": (["contours", "suggestive", "ridges", "valleys", "apparent"], 1),
     }
     renders = {}
     for name, (families, level) in styles.items():
