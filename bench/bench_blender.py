@@ -63,6 +63,7 @@ def main(argv=None) -> int:
         assert job.error is None, job.error_text
 
     def render():
+        c = time.process_time()
         t = time.perf_counter()
         bpy.ops.linestyle.render()
         job = jobs.current()
@@ -73,10 +74,12 @@ def main(argv=None) -> int:
             time.sleep(0.002)
         assert job.error is None, job.error_text
         total = time.perf_counter() - t
+        cpu.append(time.process_time() - c)
         frames = bpy.data.objects[ops.RESULT].data.layers[ops.RESULT_LAYER].frames
         assert len(frames) == 48 and all(len(f.drawing.curve_offsets) > 1 for f in frames)
         return first if first is not None else total, total, dict(ops.last_render_stats)
 
+    cpu: list[float] = []
     add_keyframe(["contours"], 1)
     t0 = time.perf_counter()
     render()  # warm-up: geometry of all 48 frames
@@ -87,7 +90,8 @@ def main(argv=None) -> int:
         (["contours"], 1),
         (["contours", "suggestive"], 1),
     ]
-    firsts, totals, peers, vec = [], [], [], []
+    cpu.clear()
+    firsts, totals, peers, vec, peer_cpu = [], [], [], [], []
     import linestyle as ls
     from linestyle_blender import engine
 
@@ -98,10 +102,11 @@ def main(argv=None) -> int:
         totals.append(total)
         vec.append(stats.get("vectorise_s", 0.0))
         keys = engine.keyframes_from(s)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         for _ in ls.render(SESSION.seq, SESSION.model, keys, renderer=engine.RENDERER, batch=1):
             pass
         peers.append(time.perf_counter() - t)
+        peer_cpu.append(time.process_time() - c)
     assert SESSION.exports == exports, "the shot was re-exported although only keyframes changed"
     med = statistics.median
     print(f"scene: {len(body.data.vertices)} vertices, 48 frames, model {SESSION.model.size}")
@@ -109,18 +114,31 @@ def main(argv=None) -> int:
         f"export (Blender USD exporter + override layer, cold): {export_s:.2f} s; "
         f"first full render (cold geometry): {warm_s:.1f} s; re-exports after: 0"
     )
-    print(f"{'step (median of ' + str(args.repeats) + ')':44s} {'seconds':>8s} {'target':>8s}")
-    print(f"{'first frame in Blender after the embedding':44s} {med(firsts):8.2f} {1.0:8.2f}")
-    print(f"{'48 frames with Grease Pencil strokes':44s} {med(totals):8.2f} {8.0:8.2f}")
-    print(f"{'  of which vectorising':44s} {med(vec):8.2f}")
-    print(f"{'peer: linestyle.render 48 frames (no GP)':44s} {med(peers):8.2f}")
+    print(
+        f"{'step (median of ' + str(args.repeats) + ')':44s} {'wall s':>8s} {'CPU s':>8s} "
+        f"{'target':>8s}"
+    )
+    print(
+        f"{'first frame in Blender after the embedding':44s} {med(firsts):8.2f} {'':>8s} {1.0:8.2f}"
+    )
+    print(
+        f"{'48 frames with Grease Pencil strokes':44s} {med(totals):8.2f} {med(cpu):8.2f} "
+        f"{8.0:8.2f}"
+    )
+    print(f"{'  of which strokes (vectorise + appearance)':44s} {med(vec):8.2f}")
+    print(
+        f"{'peer: linestyle.render 48 frames (no GP)':44s} {med(peers):8.2f} {med(peer_cpu):8.2f}"
+    )
     print(
         f"ratio add-on / peer: {med(totals) / med(peers):.2f}  "
         "(shared 2-core machine; see the load average)"
     )
     import os
 
-    print(f"load average: {os.getloadavg()[0]:.1f}")
+    print(
+        f"load average: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (CPU s = this "
+        "process's CPU time, all threads: on an idle machine the wall time is at least CPU/cores)"
+    )
     return 0
 
 
