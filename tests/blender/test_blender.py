@@ -578,3 +578,14 @@ def test_blender_pxr_still_works_afterwards(addon, scene, tmp_path):
     before = set(bpy.data.objects)
     assert bpy.ops.wm.usd_import(filepath=str(path)) == {"FINISHED"}
     assert any(o.type == "MESH" for o in set(bpy.data.objects) - before)
+
+
+def test_extension_disables_cleanly(addon, scene):
+    """Disabling the extension unregisters its types and the scene property, and removes the
+    temporary export."""
+    folder = addon.shot.SESSION.folder
+    assert folder is not None and folder.exists()
+    bpy.ops.preferences.addon_disable(module=ADDON)
+    assert not hasattr(bpy.types, "LINESTYLE_OT_render")
+    assert not hasattr(bpy.types.Scene, "linestyle")
+    assert not folder.exists()
