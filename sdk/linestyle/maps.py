@@ -415,6 +415,13 @@ def normalisation_from_samples(
     )
 
 
+def _fmt_times(times) -> str:
+    times = [float(t) for t in times]
+    if not times:
+        return "none"
+    return f"{times[0]:g}" if len(times) == 1 else f"{times[0]:g}..{times[-1]:g}"
+
+
 def sequence_normalisation(
     seq,
     size: tuple[int, int] = (256, 256),
@@ -451,7 +458,11 @@ def sequence_normalisation(
     try:
         norm = normalisation_from_samples(samples, percentile, clip, tuple(times))
     except MapsError as exc:
-        raise MapsError(f"{seq.path}: {exc}") from None
+        camera = getattr(seq, "camera_path", None) or "the automatic camera"
+        raise MapsError(
+            f"{seq.path}: {exc} (through {camera}, frames {_fmt_times(times)}): check its aim and "
+            "clipping range"
+        ) from None
     log.debug("%s: map normalisation %s", seq.path, norm.to_dict())
     seq.cache[key] = norm
     return norm

@@ -164,8 +164,11 @@ def test_clipping_range_drops_what_lies_outside_it(tmp_path):
     seq = ls.open_stage(near_far)
     with Rasterizer(size) as raster:
         assert not raster.render(seq.frame(0)).mask.any()
-    with pytest.raises(ls.LineStyleError, match="covers no pixel"):
+    with pytest.raises(ls.LineStyleError) as info:
         ls.geometry_maps(seq, 0, size=size)
+    message = str(info.value)
+    assert "covers no pixel" in message and "/World/Camera" in message and "clipping" in message
+    assert "\n" not in message
 
 
 # -- camera choice -----------------------------------------------------------------------------
