@@ -52,6 +52,8 @@ _LAZY = {
     "load_model": ("model", "load_model"),
     "Model": ("model", "Model"),
     "Keyframes": ("keyframes", "Keyframes"),
+    "LineSets": ("linesets", "LineSets"),
+    "render_line_sets": ("linesets", "render_line_sets"),
 }
 _SUBMODULES = {
     "curvature",
@@ -64,6 +66,7 @@ _SUBMODULES = {
     "bundle",
     "embed",
     "keyframes",
+    "linesets",
     "render",
     "strokes",
     "usd",

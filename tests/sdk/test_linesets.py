@@ -225,6 +225,26 @@ def test_model_line_sets_occlude_composite_and_use_each_sets_style(seq, tiny):
     assert (hero_maps[:, labels != 1] == 0).all()
 
 
+def test_visibility_is_computed_once_per_frame_for_every_set(seq, tiny, monkeypatch):
+    from linestyle.maps import sequence_normalisation
+    from linestyle.raster import Rasterizer
+
+    sequence_normalisation(seq, tiny.size)  # once per shot (cached), not per frame
+    calls = []
+    original = Rasterizer.render
+
+    def counting(self, frame):
+        calls.append(float(frame.time))
+        return original(self, frame)
+
+    monkeypatch.setattr(Rasterizer, "render", counting)
+    three = LineSets({"hero": ["/Root/Character/Body"], "head": ["/Root/Character/Head"]})
+    frames = list(render_line_sets(seq, tiny, three, None, tiny.size, [1, 2, 3], style=None))
+    assert sorted(calls) == [1.0, 2.0, 3.0]
+    assert all(set(f.layers) == {"default", "hero", "head"} for f in frames)
+    assert ls.LineSets is LineSets and ls.render_line_sets is render_line_sets
+
+
 def test_render_line_sets_cli_writes_layers_svg_groups_and_usd_scopes(shot, tmp_path):
     local = tmp_path / "shot.usda"
     local.write_bytes(shot.read_bytes())
