@@ -128,6 +128,7 @@ def main() -> None:
     p.add_argument("--cost", action="store_true")
     p.add_argument("--styles", action="store_true")
     p.add_argument("--save", default=None, help="folder for the codes and a comparison sheet")
+    p.add_argument("--rigid", action="store_true", help="cost on the rigid variant of the shot")
     p.add_argument("--threshold", type=float, default=0.5, help="ink threshold of the chamfer")
     args = p.parse_args()
     from linestyle.testing.linesets import write_character_and_set
@@ -135,6 +136,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         shot = write_character_and_set(Path(tmp) / "shot.usda", 24)
         if args.cost or not args.styles:
+            if args.rigid:
+                shot = write_character_and_set(Path(tmp) / "rigid.usda", 24, moving=False)
             cost(args, shot)
         if args.styles:
             styles(args, shot)

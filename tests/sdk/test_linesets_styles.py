@@ -15,7 +15,7 @@ HERO = {"hero": ["/Root/Character"]}
 
 @pytest.fixture(scope="module")
 def seq(tmp_path_factory):
-    return ls.open_stage(write_character_and_set(tmp_path_factory.mktemp("styles") / "s.usda", 16))
+    return ls.open_stage(write_character_and_set(tmp_path_factory.mktemp("styles") / "s.usda", 24))
 
 
 @pytest.mark.slow

@@ -38,8 +38,11 @@ def _rippled_torus(R=1.55, r=0.55, n_major=160, n_minor=64, ripples=(9, 5), amp=
     return vertices, grid_faces(n_major, n_minor)
 
 
-def write_character_and_set(path: str | Path, frames: int = 24) -> Path:
-    """Write the shot (time codes 0 .. frames − 1, 24 fps, a camera at z = 7) and return its path."""
+def write_character_and_set(path: str | Path, frames: int = 24, moving: bool = True) -> Path:
+    """Write the shot (time codes 0 .. frames − 1, 24 fps, a camera at z = 7) and return its path.
+
+    ``moving=False``: the character stands still at mid-crossing and the camera dollies sideways
+    instead (a rigid shot: curvature is computed once and reused)."""
     from pxr import Gf, Usd, UsdGeom
 
     from .shapes import icosphere, superellipsoid
@@ -62,12 +65,15 @@ def write_character_and_set(path: str | Path, frames: int = 24) -> Path:
     # The character: a body and a head that cross the frame.
     char = UsdGeom.Xform.Define(stage, "/Root/Character")
     op = char.AddTranslateOp()
-    for t in range(frames):
-        u = t / max(frames - 1, 1)
-        op.Set(Gf.Vec3d(-1.2 + 2.4 * u, -0.75 + 0.08 * np.sin(2 * np.pi * 2 * u), 0.6), t)
     spin = char.AddRotateYOp()
-    for t in range(frames):
-        spin.Set(-25.0 + 50.0 * t / max(frames - 1, 1), t)
+    if moving:
+        for t in range(frames):
+            u = t / max(frames - 1, 1)
+            op.Set(Gf.Vec3d(-1.2 + 2.4 * u, -0.75 + 0.08 * np.sin(2 * np.pi * 2 * u), 0.6), t)
+            spin.Set(-25.0 + 50.0 * u, t)
+    else:
+        op.Set(Gf.Vec3d(0.0, -0.75, 0.6))
+        spin.Set(0.0)
     body = superellipsoid((0.55, 0.5, 0.8), e1=0.45, e2=0.55, n_lat=40, n_lon=80)
     # poles on ±z → on ±y (upright), counter-clockwise winding kept (a rotation)
     _mesh(stage, "/Root/Character/Body", body.vertices[:, [0, 2, 1]] * [1, 1, -1], body.faces)
@@ -79,7 +85,12 @@ def write_character_and_set(path: str | Path, frames: int = 24) -> Path:
     cam.CreateHorizontalApertureAttr(36.0)
     cam.CreateVerticalApertureAttr(36.0)
     cam.CreateClippingRangeAttr(Gf.Vec2f(0.1, 100.0))
-    cam.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.1, 7.0))
+    cam_op = cam.AddTranslateOp()
+    if moving:
+        cam_op.Set(Gf.Vec3d(0.0, 0.1, 7.0))
+    else:
+        for t in range(frames):
+            cam_op.Set(Gf.Vec3d(-0.6 + 1.2 * t / max(frames - 1, 1), 0.1, 7.0), t)
 
     collection = Usd.CollectionAPI.Apply(root.GetPrim(), "character")
     collection.CreateIncludesRel().AddTarget("/Root/Character")
