@@ -187,3 +187,91 @@ def load_checkpoint(path: str | os.PathLike, strict: bool = True):
     networks.step = int(data["step"])
     networks.provenance = dict(data["provenance"])
     return config, networks
+
+
+#: manifest key naming a bundle's training checkpoint: {"path": relative to the bundle, "sha256"}
+BUNDLE_CHECKPOINT_KEY = "training_checkpoint"
+
+
+def _file_sha256(path: Path) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def is_bundle(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a model bundle folder (has a ``manifest.json``)."""
+    return Path(path).is_dir() and (Path(path) / "manifest.json").is_file()
+
+
+def checkpoint_of_bundle(bundle: str | os.PathLike) -> Path:
+    """The training checkpoint a bundle was exported from, checked against its recorded sha256.
+
+    The bundle's ``manifest.json`` names it under ``"training_checkpoint"`` (a path relative to the
+    bundle folder, and its sha256). The shipped default bundle's checkpoint lives in the source
+    tree (``training/checkpoints/default.pt``), outside every package, so it is there in a clone
+    and absent from a wheel.
+
+    Raises
+    ------
+    CheckpointError : the manifest names no checkpoint, the file is missing, or its sha256 differs.
+    """
+    import json
+
+    bundle = Path(bundle)
+    try:
+        manifest = json.loads((bundle / "manifest.json").read_text())
+    except (OSError, ValueError) as exc:
+        raise CheckpointError(f"{bundle}: unreadable bundle manifest ({exc})") from None
+    entry = manifest.get(BUNDLE_CHECKPOINT_KEY)
+    if not isinstance(entry, Mapping) or not entry.get("path"):
+        named = (manifest.get("provenance") or {}).get("checkpoint")
+        if isinstance(named, Mapping):
+            named = named.get("checkpoint")
+        for candidate in [bundle / "checkpoint.pt", Path(named) if named else None]:
+            if candidate is not None and candidate.is_file():
+                return candidate
+        raise CheckpointError(
+            f"{bundle}: this bundle records no training checkpoint; pass the run folder or .pt "
+            "it was exported from"
+        )
+    path = (bundle / entry["path"]).resolve()
+    if not path.is_file():
+        raise CheckpointError(
+            f"{bundle}: its training checkpoint {entry['path']} (sha256 {entry.get('sha256')}) is "
+            f"not here ({path}); it ships in the source tree, not the wheel — use a clone of the "
+            "repository or pass the .pt itself"
+        )
+    want = entry.get("sha256")
+    if want and _file_sha256(path) != want:
+        raise CheckpointError(
+            f"{path}: sha256 differs from the one {bundle / 'manifest.json'} records; it is not "
+            "the checkpoint this bundle was exported from"
+        )
+    return path
+
+
+def record_bundle_checkpoint(bundle: str | os.PathLike, checkpoint: str | os.PathLike) -> dict:
+    """Write ``"training_checkpoint": {path (relative to the bundle), sha256}`` into a bundle's
+    manifest (atomically). The manifest's own file list is unchanged: graphs and weights keep
+    their checksums, so the model's fingerprint does not change."""
+    import json
+
+    from linestyle.imaging import atomic_write
+
+    bundle, checkpoint = Path(bundle), Path(checkpoint)
+    manifest_path = bundle / "manifest.json"
+    manifest = json.loads(manifest_path.read_text())
+    entry = {
+        "path": os.path.relpath(checkpoint.resolve(), bundle.resolve()),
+        "sha256": _file_sha256(checkpoint),
+        "bytes": checkpoint.stat().st_size,
+    }
+    manifest[BUNDLE_CHECKPOINT_KEY] = entry
+    with atomic_write(manifest_path) as handle:
+        handle.write((json.dumps(manifest, indent=2) + "\n").encode())
+    return entry

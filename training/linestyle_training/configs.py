@@ -128,6 +128,19 @@ class Config:
     percep_layers: tuple[str, ...] = VGG_LAYERS
     stroke_kernel: int = 7  # GauSm_k of eqs. (11)-(12)
     stroke_eps: float = 1e-4  # ||x||_0.5 = mean((|x| + eps)^0.5)
+    # ---- style separation (issue 22): all off by default --------------------------------------
+    # (a) cross-frame triplet on G's output: G(g_a; z of x from frame b) nearer I_{a,x} than I_{a,y}
+    #     by a margin of triplet_margin * d(I_{a,x}, I_{a,y}) (blur-pyramid L1, triplet_kernels)
+    w_triplet: float = 0.0
+    triplet_margin: float = 0.5
+    triplet_kernels: tuple[int, ...] = (1, 5, 9)
+    # (c) ink pixels of each line family weighted so every family present counts equally
+    family_balance: bool = False
+    family_weight_max: float = 8.0
+    # (e) probability that a training pair uses a style composed from the NPR layers (contours plus
+    #     any subset of suggestive / ridges+valleys / apparent at any level; needs --keep-layers
+    #     data), with y a hard negative: x with one family switched on or off
+    composed_labels: float = 0.0
     focal_gamma: float = 2.0
     bce_pos_weight_max: float = 50.0  # cap of the class-balancing ink weight
     pyramid_kernels: tuple[int, ...] = ()  # embedding blur pyramid; () -> scaled supp. eq. (1)

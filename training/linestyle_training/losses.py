@@ -109,12 +109,20 @@ def _ink_fraction(target: torch.Tensor) -> torch.Tensor:
 
 
 def balanced_bce_loss(
-    logits: torch.Tensor, target: torch.Tensor, pos_weight_max: float = 50.0
+    logits: torch.Tensor,
+    target: torch.Tensor,
+    pos_weight_max: float = 50.0,
+    ink_weight: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Class-balanced BCE on logits: ink pixels weighted by ``(1 - p) / p`` (p = ink fraction of the
-    batch, capped at ``pos_weight_max``), normalised so a constant 0.5 prediction scores log 2."""
+    batch, capped at ``pos_weight_max``), normalised so a constant 0.5 prediction scores log 2.
+
+    ``ink_weight`` (same shape, optional) multiplies the weight of ink pixels — the per-line-family
+    balance of issue 22 (c): thin interior families count as much as the contours."""
     p = _ink_fraction(target)
     pos_weight = ((1.0 - p) / p).clamp(max=pos_weight_max).detach()
+    if ink_weight is not None:
+        pos_weight = pos_weight * ink_weight.detach()
     weights = torch.where(target > 0.5, pos_weight, torch.ones_like(target))
     bce = F.binary_cross_entropy_with_logits(logits, target, reduction="none")
     return (weights * bce).sum() / weights.sum()
@@ -140,15 +148,24 @@ def dice_loss(prob: torch.Tensor, target: torch.Tensor, smooth: float = 1.0) -> 
     return (1.0 - (2.0 * inter + smooth) / (prob.sum(dims) + target.sum(dims) + smooth)).mean()
 
 
-def reconstruction_loss(logits: torch.Tensor, target: torch.Tensor, config: Config) -> torch.Tensor:
-    """``config.recon``: "l1" (eq. 5), "bce", "focal", "dice", "bce+dice" or "focal+dice"."""
+def reconstruction_loss(
+    logits: torch.Tensor,
+    target: torch.Tensor,
+    config: Config,
+    ink_weight: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """``config.recon``: "l1" (eq. 5), "bce", "focal", "dice", "bce+dice" or "focal+dice".
+
+    ``ink_weight``: per-pixel family balance of the ink pixels (BCE part; ignored by the others)."""
     kind = config.recon
     prob = torch.sigmoid(logits)
     total = logits.new_zeros(())
     if kind == "l1":
         return l1_loss(prob, target)
     if kind.startswith("bce"):
-        total = total + balanced_bce_loss(logits, target, config.bce_pos_weight_max)
+        total = total + balanced_bce_loss(
+            logits, target, config.bce_pos_weight_max, ink_weight=ink_weight
+        )
     if kind.startswith("focal"):
         total = total + focal_loss(logits, target, config.focal_gamma, config.bce_pos_weight_max)
     if kind.endswith("dice"):
@@ -198,6 +215,47 @@ def relative_intrinsic_loss(
     """
     spread = 2.0 * codes.var(dim=0, unbiased=False).mean()
     return intrinsic_loss(z_a, z_b) / (spread + eps)
+
+
+def pyramid_distance(
+    a: torch.Tensor, b: torch.Tensor, kernels: tuple[int, ...] = (1, 5, 9)
+) -> torch.Tensor:
+    """Per-sample blur-pyramid L1 ``Σ_k mean |GauSm_k a - GauSm_k b|`` of (B, 1, H, W) drawings."""
+    from .gaussian import gaussian_blur2d
+
+    total = a.new_zeros(a.shape[0])
+    for k in kernels:
+        total = total + (gaussian_blur2d(a, k) - gaussian_blur2d(b, k)).abs().mean(dim=(1, 2, 3))
+    return total
+
+
+def style_triplet_loss(
+    pred: torch.Tensor,
+    positive: torch.Tensor,
+    negative: torch.Tensor,
+    margin: float = 0.5,
+    kernels: tuple[int, ...] = (1, 5, 9),
+    eps: float = 1e-4,
+) -> torch.Tensor:
+    """Issue 22 (a): ``pred`` (drawn with style x's code) must be nearer the drawing of x than the
+    drawing of y at the same frame, by ``margin`` times their own distance::
+
+        relu(d(pred, I_x) - d(pred, I_y) + margin d(I_x, I_y)) / d(I_x, I_y)
+
+    averaged over the samples whose two drawings differ (d(I_x, I_y) > eps). It is 0 at
+    pred = I_x (then pos - neg = -d(I_x, I_y)) and 1 + margin at pred = I_y; dividing by
+    d(I_x, I_y) makes it scale-free, so a difference of a few thin interior lines counts as much
+    as a large one.
+    """
+    with torch.no_grad():
+        sep = pyramid_distance(positive, negative, kernels)
+    pos = pyramid_distance(pred, positive, kernels)
+    neg = pyramid_distance(pred, negative, kernels)
+    valid = sep > eps
+    if not bool(valid.any()):
+        return pred.new_zeros(())
+    hinge = F.relu(pos - neg + margin * sep) / sep.clamp_min(eps)
+    return hinge[valid].mean()
 
 
 def sparsity_loss(pred: torch.Tensor) -> torch.Tensor:
@@ -305,6 +363,7 @@ def loss_weights(config: Config, step: int) -> dict[str, float]:
         "interp": config.w_interp,
         "stroke": config.w_stroke,
         "adv": config.w_adv if discriminator_active(config, step) else 0.0,
+        "triplet": config.w_triplet,
     }
 
 
@@ -367,12 +426,41 @@ def generator_losses(
     i_1, logit_1 = images[:b], logits[:b]
 
     zero = logits.new_zeros(())
-    out["recon"] = w["recon"] * reconstruction_loss(logit_1, drawing_a, config)
+    balance = config.family_balance
+    out["recon"] = w["recon"] * reconstruction_loss(
+        logit_1, drawing_a, config, batch.get("ink_weight_a") if balance else None
+    )
     if second:
         i_2 = images[b : 2 * b]
         i_t = images[2 * b :] if interp_now else None
         out["recon_2"] = w["recon_2"] * reconstruction_loss(
-            logits[b : 2 * b], batch["drawing_a2"], config
+            logits[b : 2 * b],
+            batch["drawing_a2"],
+            config,
+            batch.get("ink_weight_a2") if balance else None,
+        )
+    if w["triplet"] > 0 and second:
+        # I'_1 comes from z_1 = E_S(I_{b,x}, M_b): style x embedded at another frame (cross-frame);
+        # I'_2 from z_2 = E_S(I_{a,y}, M_a): the mirrored triplet for y
+        out["triplet"] = (
+            w["triplet"]
+            * 0.5
+            * (
+                style_triplet_loss(
+                    i_1,
+                    drawing_a,
+                    batch["drawing_a2"],
+                    config.triplet_margin,
+                    config.triplet_kernels,
+                )
+                + style_triplet_loss(
+                    i_2,
+                    batch["drawing_a2"],
+                    drawing_a,
+                    config.triplet_margin,
+                    config.triplet_kernels,
+                )
+            )
         )
     if not w["intrinsic"]:
         out["intrinsic"] = zero

@@ -17,24 +17,10 @@ log = logging.getLogger(__name__)
 
 
 def _checkpoint_of(source: Path) -> Path:
-    """A training checkpoint from a checkpoint file, a run folder, or a bundle that names one."""
-    from linestyle_export.checkpoint import CheckpointError
-
+    """A training checkpoint from a checkpoint file, a run folder, or a bundle that records one."""
     from ..fit import find_latest_checkpoint
     from .finetune import _resolve_checkpoint
 
-    if source.is_dir() and (source / "manifest.json").is_file():  # a bundle
-        manifest = json.loads((source / "manifest.json").read_text())
-        named = manifest.get("provenance", {}).get("checkpoint")
-        if isinstance(named, dict):  # the checkpoint's provenance, which names the file
-            named = named.get("checkpoint")
-        for candidate in [source / "checkpoint.pt", Path(named) if named else None]:
-            if candidate is not None and candidate.is_file():
-                return candidate
-        raise CheckpointError(
-            f"{source}: this bundle carries no training checkpoint (it names {named or 'none'}); "
-            "pass --from with the run folder or .pt it was exported from"
-        )
     return _resolve_checkpoint(source, find_latest_checkpoint)
 
 
@@ -45,7 +31,8 @@ def _checkpoint_of(source: Path) -> Path:
     "base",
     required=True,
     type=click.Path(path_type=Path),
-    help="Checkpoint (.pt), run folder, or a bundle exported with its checkpoint.",
+    help="Checkpoint (.pt), run folder, or a bundle that records its training checkpoint "
+    "(the default model does: sdk/linestyle/models/default).",
 )
 @output_option("Folder for the shot's dataset, the fine-tuning run and the bundle.", "run")
 @click.option(

@@ -10,7 +10,7 @@ from linestyle.cli import output_option
 
 @click.command("eval")
 @click.argument("run", type=click.Path(path_type=Path))
-@click.argument("data", nargs=-1, required=True)
+@click.argument("data", nargs=-1, required=False)
 @output_option("Report folder (report.md, results.json, PNG figures).", "out")
 @click.option(
     "--baseline",
@@ -82,6 +82,28 @@ from linestyle.cli import output_option
     help="Run the no-pyramid ablation on every drawing (default: one per kind).",
 )
 @click.option("--quick", is_flag=True, help="Fewer frames, iterations and samples (smoke test).")
+@click.option(
+    "--style-accuracy",
+    is_flag=True,
+    help="Issue-22 style accuracy of the bundle RUN: five NPR line-selection styles embedded at t0 "
+    "with Model.embed and drawn at t0+Δ on Spot (--stage) and the procedural shot. DATA unused.",
+)
+@click.option(
+    "--deltas",
+    default="0,3,6,12",
+    show_default=True,
+    help="Style accuracy: frame offsets Δ from the keyframe.",
+)
+@click.option(
+    "--t0",
+    "t0s",
+    default="0,16,32",
+    show_default=True,
+    help="Style accuracy: keyframe times on both shots.",
+)
+@click.option(
+    "--no-procedural", is_flag=True, help="Style accuracy: skip the procedural deforming shot."
+)
 def eval_command(
     run,
     data,
@@ -100,6 +122,10 @@ def eval_command(
     threads,
     ablate_all,
     quick,
+    style_accuracy,
+    deltas,
+    t0s,
+    no_procedural,
 ):
     """Evaluate RUN (a run folder: best.pt, else the latest; or a .pt) on dataset DATA.
 
@@ -111,7 +137,14 @@ def eval_command(
       linestyle-train eval runs/lite data/ -o report/
       linestyle-train eval runs/lite data/ -o report/ --baseline runs/vanilla --quick
       linestyle-train eval runs/lite data_shot2/ -o report2/ --finetuned runs/lite_shot2
+      linestyle-train eval --style-accuracy sdk/linestyle/models/default -o report/ \
+          --stage examples/shots/spot_turntable.usdc
     """
+    if style_accuracy:
+        _style_accuracy(run, out, stage, steps, deltas, t0s, no_procedural, renderer)
+        return
+    if not data:
+        raise click.UsageError("DATA is required (a dataset folder) unless --style-accuracy")
     import torch
 
     previous = torch.get_num_threads()
@@ -180,6 +213,50 @@ def _run(
     )
     say = (lambda msg: None) if quiet() else (lambda msg: click.echo(msg, err=True))
     evaluate(models, list(data), out, options, progress=say)
+
+
+def _ints(text: str, what: str) -> tuple:
+    try:
+        return tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise click.BadParameter(f"{what}: comma-separated numbers, got {text!r}") from None
+
+
+def _style_accuracy(run, out, stage, steps, deltas, t0s, no_procedural, renderer) -> None:
+    from linestyle.cli import quiet
+    from linestyle.errors import BundleError
+    from linestyle_export.checkpoint import is_bundle
+
+    from ..eval.style_accuracy import StyleAccuracyOptions, markdown, run_style_accuracy
+
+    if not is_bundle(run):
+        raise BundleError(
+            f"{run}: --style-accuracy evaluates a model bundle (the runtime path); export the "
+            "checkpoint with linestyle-export first"
+        )
+    if stage is None:
+        default = Path("examples/shots/spot_turntable.usdc")
+        stage = default if default.is_file() else None
+        if stage is None:
+            click.echo(
+                "warning: no --stage and no examples/shots/spot_turntable.usdc here; "
+                "Spot is skipped",
+                err=True,
+            )
+    ts = _ints(t0s, "--t0")
+    options = StyleAccuracyOptions(
+        steps=steps if steps != 15 else 50,  # the eval default (15) is for the other tables
+        deltas=tuple(int(d) for d in _ints(deltas, "--deltas")),
+        spot_t0=ts,
+        procedural_t0=ts,
+        renderer=renderer,
+    )
+    say = (lambda msg: None) if quiet() else (lambda msg: click.echo(msg, err=True))
+    results = run_style_accuracy(
+        run, out, stage, options, progress=say, procedural=not no_procedural
+    )
+    if not quiet():
+        click.echo(markdown(results))
 
 
 command = eval_command

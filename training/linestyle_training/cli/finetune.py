@@ -18,13 +18,16 @@ from .fit import _quiet, _report, make_options, training_options
 @click.option("--resume", is_flag=True, help="Continue this fine-tuning run's latest checkpoint.")
 @training_options
 def finetune_command(checkpoint, data, run, resume, **kw):
-    """Fine-tune CHECKPOINT (a run's .pt, or a run folder) on DATA with fresh optimisers.
+    """Fine-tune CHECKPOINT (a run's .pt, a run folder, or a model bundle such as
+    sdk/linestyle/models/default, resolved to the training checkpoint it records) on DATA with
+    fresh optimisers.
 
     The paper reports reasonable results after 500-1k iterations on an unseen animation.
 
     \b
     Examples:
       linestyle-train finetune runs/lite/checkpoints/best.pt data_shot2/ -o runs/shot2 --steps 1000
+      linestyle-train finetune sdk/linestyle/models/default data/ -o runs/more --steps 2000
     """
     from linestyle_export.checkpoint import read_checkpoint
 
@@ -61,8 +64,12 @@ def _parse(base, overrides):
 
 
 def _resolve_checkpoint(path: Path, find_latest) -> Path:
-    from linestyle_export.checkpoint import CheckpointError
+    """A checkpoint file, a run folder (its best or latest checkpoint), or a model bundle (the
+    training checkpoint its manifest records, sha256-checked)."""
+    from linestyle_export.checkpoint import CheckpointError, checkpoint_of_bundle, is_bundle
 
+    if is_bundle(path):
+        return checkpoint_of_bundle(path)
     if path.is_dir():
         best = path / "checkpoints" / "best.pt"
         latest = find_latest(path)

@@ -166,8 +166,20 @@ class PairDataset(torch.utils.data.Dataset):
         frames: Sequence[int] | None = None,
         seed: int = 0,
         crop_on_mask: float = 0.9,
+        composed: float = 0.0,
+        family_balance: bool = False,
+        family_weight_max: float = 8.0,
     ):
         self.data = data if isinstance(data, DatasetReader) else open_dataset(data)
+        self.has_layers = bool(self.data.manifest["config"].get("keep_layers"))
+        if (composed > 0 or family_balance) and not self.has_layers:
+            raise DatasetError(
+                f"{self.data.folders[0]}: composed styles and per-family balance need the NPR "
+                "layers; remake the dataset with linestyle-train dataset --keep-layers"
+            )
+        self.composed = float(composed)
+        self.family_balance = bool(family_balance)
+        self.family_weight_max = float(family_weight_max)
         if len(self.data) == 0:
             raise DatasetError(f"{self.data.folders[0]}: the dataset holds no frame yet")
         self.labels = list(labels) if labels is not None else list(self.data.labels)
@@ -226,11 +238,19 @@ class PairDataset(torch.utils.data.Dataset):
         b = others[int(rng.integers(len(others)))] if others else a
         ys = [label for label in self.labels if label != x]
         y = ys[int(rng.integers(len(ys)))]
-        got_a = self.data.read(a, [x, y])
-        got_b = self.data.read(b, [x])
+        specs = None
+        if self.composed > 0 and rng.random() < self.composed:
+            specs = sample_composed(rng)
+        if specs is None and not self.family_balance:
+            got_a = self.data.read(a, [x, y])
+            got_b = self.data.read(b, [x])
+            index_x, index_y = self.data.label_index(x), self.data.label_index(y)
+        else:
+            got_a, got_b, index_x, index_y, x, y = self._read_layers(a, b, x, y, specs)
         aug = self.augment if augment else None
         out: dict = {}
-        for key, got, drawings in (("a", got_a, [x, y]), ("b", got_b, [x])):
+        extra_a = [n for n in ("weight/x", "weight/y") if n in got_a]
+        for key, got, drawings in (("a", got_a, [x, y] + extra_a), ("b", got_b, [x])):
             if aug is None:
                 transform = _centred_transform(
                     self.in_size, self.base_scale, got["mask"] if self.crop else None
@@ -254,13 +274,130 @@ class PairDataset(torch.utils.data.Dataset):
             if key == "a":
                 out["drawing_a"] = warped[6:7].clamp_(0.0, 1.0)
                 out["drawing_a2"] = warped[7:8].clamp_(0.0, 1.0)
+                if extra_a:
+                    out["ink_weight_a"] = warped[8:9]
+                    out["ink_weight_a2"] = warped[9:10]
             else:
                 out["drawing_b"] = warped[6:7].clamp_(0.0, 1.0)
         out["frame_a"] = torch.tensor(a, dtype=torch.int64)
         out["frame_b"] = torch.tensor(b, dtype=torch.int64)
-        out["label_x"] = torch.tensor(self.data.label_index(x), dtype=torch.int64)
-        out["label_y"] = torch.tensor(self.data.label_index(y), dtype=torch.int64)
+        out["label_x"] = torch.tensor(index_x, dtype=torch.int64)
+        out["label_y"] = torch.tensor(index_y, dtype=torch.int64)
         return out
+
+    def _read_layers(self, a: int, b: int, x: str, y: str, specs):
+        """Frames a and b with drawings composed from their NPR layers: the composed styles
+        ``specs = (x, y)``, or the labels x and y (NPR labels re-composed, so their family
+        weights are known; other labels read as stored, weight 1)."""
+        la, lb = self.data.layers(a), self.data.layers(b)
+        spec_x, spec_y = specs if specs is not None else (npr_label_spec(x), npr_label_spec(y))
+        stored = [lab for lab, sp in ((x, spec_x), (y, spec_y)) if sp is None]
+        got_a = self.data.read(a, sorted(set(stored)))
+        got_b = self.data.read(b, [x] if spec_x is None else [])
+        names = []
+        for lab, sp, tag in ((x, spec_x, "x"), (y, spec_y, "y")):
+            name = lab if sp is None else style_name(sp)
+            if sp is not None:
+                got_a[name] = compose_style(la, sp)
+                weight = family_weights(la, sp, self.family_weight_max)
+            else:
+                weight = np.ones_like(got_a[name])
+            got_a[f"weight/{tag}"] = weight if self.family_balance else np.ones_like(weight)
+            names.append(name)
+        if spec_x is not None:
+            got_b[names[0]] = compose_style(lb, spec_x)
+        index = [
+            self.data.label_index(lab) if sp is None else style_index(sp)
+            for lab, sp in ((x, spec_x), (y, spec_y))
+        ]
+        return got_a, got_b, index[0], index[1], names[0], names[1]
+
+
+#: line families a composed style adds to the contours, in NPR layer-name order
+COMPOSED_FAMILIES = ("sc", "rv", "ar")
+#: the five line-selection styles of issue 22 as (sc, rv, ar) levels (None: family off)
+CANONICAL_STYLES = (
+    (None, None, None),  # contours only
+    (0, None, None),  # + suggestive contours
+    (None, 0, None),  # + ridges / valleys
+    (None, None, 0),  # + apparent ridges
+    (0, 0, 0),  # all families, level 0
+)
+
+
+def style_name(spec: tuple) -> str:
+    """``(0, None, 2)`` -> ``"c+sc0+ar2"`` (contours are always drawn)."""
+    parts = ["c"] + [f"{f}{lev}" for f, lev in zip(COMPOSED_FAMILIES, spec) if lev is not None]
+    return "+".join(parts)
+
+
+def style_index(spec: tuple) -> int:
+    """A label index for a composed style, past every dataset label (1000 + base-5 code)."""
+    code = 0
+    for lev in spec:
+        code = code * 5 + (4 if lev is None else int(lev))
+    return 1000 + code
+
+
+def npr_label_spec(label: str) -> tuple | None:
+    """The (sc, rv, ar) levels of an NPR training label ``"sc1-rv0-ar3"``; None for others."""
+    parts = label.split("-")
+    if len(parts) != 3 or [p[:2] for p in parts] != list(COMPOSED_FAMILIES):
+        return None
+    try:
+        return tuple(int(p[2:]) for p in parts)
+    except ValueError:
+        return None
+
+
+def compose_style(layers: dict, spec: tuple) -> np.ndarray:
+    """The drawing of a composed style: the max of the contours and the chosen family layers."""
+    out = layers["contours"].copy()
+    for family, lev in zip(COMPOSED_FAMILIES, spec):
+        if lev is not None:
+            np.maximum(out, layers[f"{family}{lev}"], out=out)
+    return out
+
+
+def family_weights(layers: dict, spec: tuple, weight_max: float = 8.0) -> np.ndarray:
+    """(H, W) weights of the ink pixels of a composed drawing so that every line family present
+    counts equally (issue 22 (c)): a family's pixels get ``N_ink / (F · N_family)``, clipped to
+    ``[1 / weight_max, weight_max]``; paper pixels 1. A pixel belongs to the layer with most ink
+    there (the contours win ties)."""
+    names = ["contours"] + [
+        f"{f}{lev}" for f, lev in zip(COMPOSED_FAMILIES, spec) if lev is not None
+    ]
+    stack = np.stack([layers[n] for n in names])
+    ink = stack.max(0) > 0.5
+    owner = stack.argmax(0)
+    weights = np.ones(ink.shape, np.float32)
+    if not ink.any():
+        return weights
+    counts = np.bincount(owner[ink], minlength=len(names)).astype(np.float64)
+    present = counts > 0
+    per = ink.sum() / (present.sum() * np.maximum(counts, 1.0))
+    per = np.clip(per, 1.0 / weight_max, weight_max).astype(np.float32)
+    weights[ink] = per[owner[ink]]
+    return weights
+
+
+def sample_composed(rng: np.random.Generator) -> tuple[tuple, tuple]:
+    """A composed style x (half the time one of :data:`CANONICAL_STYLES`, else any combination)
+    and a hard negative y: x with one family switched on (at level 0 or 1) or off, or moved by
+    two or more levels."""
+    if rng.random() < 0.5:
+        x = CANONICAL_STYLES[int(rng.integers(len(CANONICAL_STYLES)))]
+    else:
+        x = tuple(None if v == 4 else int(v) for v in rng.integers(0, 5, size=3))
+    y = list(x)
+    f = int(rng.integers(3))
+    if y[f] is None:
+        y[f] = int(rng.integers(2))
+    elif rng.random() < 0.7:
+        y[f] = None
+    else:
+        y[f] = (y[f] + 2) % 4
+    return tuple(x), tuple(y)
 
 
 def collate(items: Sequence[dict], device=None) -> dict:
@@ -301,7 +438,14 @@ class DatasetSource:
         if not crop and reader.size[0] != reader.size[1]:
             crop = resolution  # the networks want square inputs
         self.pairs = PairDataset(
-            reader, resolution=resolution, crop=crop, augment=augment, seed=seed
+            reader,
+            resolution=resolution,
+            crop=crop,
+            augment=augment,
+            seed=seed,
+            composed=float(getattr(config, "composed_labels", 0.0) or 0.0),
+            family_balance=bool(getattr(config, "family_balance", False)),
+            family_weight_max=float(getattr(config, "family_weight_max", 8.0)),
         )
         self.reader = reader
 
