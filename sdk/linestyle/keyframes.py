@@ -135,6 +135,9 @@ class Keyframe:
     appearance : the keyframe's stroke appearance as a JSON-able dict
         (:meth:`linestyle.strokes.appearance.Appearance.to_dict`), or None (not learned).
     line_set : the line set the keyframe belongs to ("" = the default set).
+    model_fingerprint : fingerprint of the model bundle the code was embedded with
+        (:func:`linestyle.render.model_fingerprint`), or None (unknown). A code only means something
+        to the model it came from: with another model the drawing is re-embedded.
     """
 
     time: float
@@ -144,6 +147,7 @@ class Keyframe:
     report: dict | None = None
     appearance: dict | None = None
     line_set: str = ""
+    model_fingerprint: str | None = None
 
     def __eq__(self, other) -> bool:
         if not isinstance(other, Keyframe):
@@ -157,6 +161,7 @@ class Keyframe:
             and self.report == other.report
             and self.appearance == other.appearance
             and self.line_set == other.line_set
+            and self.model_fingerprint == other.model_fingerprint
         )
 
     __hash__ = None  # mutable-looking numpy payload: not hashable
@@ -170,6 +175,7 @@ class Keyframe:
             "report": self.report,
             "appearance": self.appearance,
             "line_set": self.line_set,
+            "model_fingerprint": self.model_fingerprint,
         }
 
 
@@ -216,6 +222,7 @@ class Keyframes:
                         value.report,
                         value.appearance,
                         line_set=value.line_set,
+                        model_fingerprint=value.model_fingerprint,
                     )
                 else:
                     self.add(t, value)
@@ -234,6 +241,7 @@ class Keyframes:
                     key.report,
                     key.appearance,
                     line_set=key.line_set,
+                    model_fingerprint=key.model_fingerprint,
                 )
 
     # -- properties ---------------------------------------------------------------------------
@@ -393,6 +401,7 @@ class Keyframes:
         appearance=None,
         *,
         line_set: str = "",
+        model_fingerprint: str | None = None,
     ) -> Keyframe | None:
         """Set the keyframe of ``line_set`` at ``t`` (replacing one already there); return the
         replaced one or None.
@@ -410,6 +419,7 @@ class Keyframes:
             report=_normalise_report(report),
             appearance=_normalise_appearance(appearance),
             line_set=line_set,
+            model_fingerprint=str(model_fingerprint) if model_fingerprint else None,
         )
         if self._z_dim is None:
             self._z_dim = int(arr.size)
@@ -424,6 +434,7 @@ class Keyframes:
                 key.report,
                 key.appearance,
                 line_set=line_set,
+                model_fingerprint=key.model_fingerprint,
             )
             return old
         self._keys.append(key)
@@ -439,7 +450,15 @@ class Keyframes:
         return name
 
     def replace(
-        self, t: float, code, drawing=None, drawing_hash=None, report=None, *, line_set: str = ""
+        self,
+        t: float,
+        code,
+        drawing=None,
+        drawing_hash=None,
+        report=None,
+        *,
+        line_set: str = "",
+        model_fingerprint: str | None = None,
     ) -> Keyframe:
         """Replace the existing keyframe at ``t``; return the old one (KeyframeError if none)."""
         line_set = self._line_set(line_set)
@@ -448,7 +467,15 @@ class Keyframes:
                 f"no keyframe at frame {_fmt_time(float(t))}{_in_set(line_set)} to replace; "
                 f"{self._have()}"
             )
-        return self.add(t, code, drawing, drawing_hash, report, line_set=line_set)
+        return self.add(
+            t,
+            code,
+            drawing,
+            drawing_hash,
+            report,
+            line_set=line_set,
+            model_fingerprint=model_fingerprint,
+        )
 
     def remove(self, t: float, line_set: str = "") -> Keyframe:
         """Delete the keyframe of ``line_set`` at ``t`` and return it (KeyframeError if none)."""
@@ -581,6 +608,7 @@ class Keyframes:
                     item.get("report"),
                     item.get("appearance"),
                     line_set=item.get("line_set") or "",
+                    model_fingerprint=item.get("model_fingerprint"),
                 )
         except KeyframeError as exc:
             raise KeyframeError(f"{source}: {exc}") from None

@@ -163,8 +163,97 @@ def resolve_keyframes(seq, model, keyframes=None, style: str | None = None):
             )
         if stored is not None and len(stored):
             log.info("%s: using %d keyframes from the sidecar", seq.path, len(stored))
-            return stored
+            return refresh_keyframes(seq, model, stored)
     return Keyframes({float(seq.time_codes[0]): preset_code(model, style)})
+
+
+def refresh_keyframes(seq, model, keys, size=None, renderer: str = "auto", cache=None):
+    """``keys`` with every code that came from another model re-embedded from its stored drawing.
+
+    A keyframe whose ``model_fingerprint`` differs from ``model``'s was embedded with another
+    bundle, and its code means nothing to this one. Its drawing (path stored with it) is embedded
+    again through :meth:`linestyle.Model.embed` at its frame, with one notice for the whole set;
+    keyframes of an unknown model (no fingerprint) are used as they are. ``cache`` (a dict, default
+    one kept on ``seq.cache``) holds re-embedded codes by drawing hash, frame and model.
+
+    Raises
+    ------
+    KeyframeError : a keyframe from another model whose drawing is gone (its frame and path named).
+    """
+    from .errors import KeyframeError
+    from .keyframes import Keyframes
+
+    mine = model_fingerprint(model)
+    stale = [k for k in keys if k.model_fingerprint and k.model_fingerprint != mine]
+    if not stale:
+        return keys
+    where = getattr(seq, "path", "shot")
+    for k in stale:
+        if not k.drawing or not Path(k.drawing).is_file():
+            raise KeyframeError(
+                f"{where}: keyframe at frame {k.time:g} was embedded with another model "
+                f"({k.model_fingerprint[:12]}, this is {mine[:12]}) and its drawing "
+                f"{k.drawing or '(none stored)'} is gone; re-add the keyframe with "
+                "`linestyle keyframes add` or render with the model it came from"
+            )
+    log.warning(
+        "%s: %d keyframe(s) were embedded with another model (%s); re-embedding their drawings "
+        "with %s (%s)",
+        where,
+        len(stale),
+        ", ".join(sorted({k.model_fingerprint[:12] for k in stale})),
+        model.path,
+        mine[:12],
+    )
+    from .imaging import read_drawing
+    from .maps import MapMaker
+
+    size = tuple(size or model.size)
+    cache = cache if cache is not None else seq.cache.setdefault(("render", "reembedded"), {})
+    maker = None
+    stale_ids = {id(k) for k in stale}
+    out = Keyframes(z_dim=model.z_dim, extrapolate=keys.extrapolate, ease=keys.ease)
+    for k in keys:
+        if id(k) not in stale_ids:
+            out.add(
+                k.time,
+                k.code,
+                k.drawing,
+                k.drawing_hash,
+                k.report,
+                k.appearance,
+                line_set=k.line_set,
+                model_fingerprint=k.model_fingerprint,
+            )
+            continue
+        digest = content_hash(k.drawing)
+        if k.drawing_hash and digest != k.drawing_hash:
+            log.warning(
+                "%s: keyframe drawing %s changed since it was embedded; embedding it as it is now",
+                where,
+                k.drawing,
+            )
+        key = (digest, float(k.time), size, mine)
+        if key not in cache:
+            maker = maker or MapMaker(seq, size, renderer=renderer)
+            drawing = read_drawing(k.drawing, size=size)
+            z, rep = model.embed(drawing, maker.maps(k.time))
+            cache[key] = (
+                np.asarray(z, np.float32),
+                rep.as_dict() if hasattr(rep, "as_dict") else None,
+            )
+        z, report = cache[key]
+        out.add(
+            k.time,
+            z,
+            k.drawing,
+            digest,
+            report,
+            k.appearance,
+            line_set=k.line_set,
+            model_fingerprint=mine,
+        )
+    return out
 
 
 def preset_code(model, style: str | None = None) -> np.ndarray:
@@ -185,7 +274,10 @@ def model_fingerprint(model) -> str:
     """A short hash that changes whenever the bundle's files change (cache keys of embedded codes)."""
     import json
 
-    files = model.manifest.get("files", model.manifest)
+    manifest = getattr(model, "manifest", None)
+    if manifest is None:  # a stand-in without a bundle (tests): its path is all there is
+        return hashlib.sha256(str(getattr(model, "path", "")).encode()).hexdigest()
+    files = manifest.get("files", manifest)
     return hashlib.sha256(json.dumps(files, sort_keys=True, default=str).encode()).hexdigest()
 
 

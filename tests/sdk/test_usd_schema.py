@@ -235,7 +235,7 @@ def test_sidecar_composes_the_shot_and_keeps_it_byte_identical(shots, tmp_path):
     assert style.keyframes == keys and style.sidecar == side and style.shot == shot
     assert style.settings.model == str(tmp_path / "bundle")
     assert style.settings.size == (320, 240) and style.settings.stroke_style == "brushy"
-    assert style.settings.prim == "/Root" and style.settings.schema_version == 1
+    assert style.settings.prim == "/Root" and style.settings.schema_version == lss.SCHEMA_VERSION
     # settings are kept when only keyframes are saved again
     keys.add(24, np.full(8, 0.5, np.float32))
     save_keyframes(shot, keys)
@@ -336,14 +336,14 @@ def test_errors_are_one_line(tmp_path):
         save_keyframes(shot, Keyframes({1: [0.0, 1.0]}), camera="/Root/Turntable")
     # a sidecar written by a newer linestyle is refused, for reading and for writing
     layer = Sdf.Layer.FindOrOpen(str(side))
-    layer.GetAttributeAtPath("/Root.lineStyle:schemaVersion").default = 2
+    layer.GetAttributeAtPath("/Root.lineStyle:schemaVersion").default = 3
     layer.Save()
     digest = _sha(side)
     for action in (lambda: load_keyframes(shot), lambda: save_keyframes(shot, Keyframes())):
         with pytest.raises(KeyframeError) as info:
             action()
         msg = str(info.value)
-        assert "\n" not in msg and "newer linestyle" in msg and "schema version 2" in msg
+        assert "\n" not in msg and "newer linestyle" in msg and "schema version 3" in msg
         assert str(side) in msg
     assert _sha(side) == digest
     # damaged and unreadable sidecars

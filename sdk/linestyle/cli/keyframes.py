@@ -291,6 +291,7 @@ def add_command(
     """
     from ..errors import KeyframeError
     from ..keyframes import Keyframes, check_time_in_range, file_sha256
+    from ..render import model_fingerprint
     from ..usd import load_style, save_keyframes, sidecar_lock
     from . import parse_size_option
 
@@ -337,6 +338,7 @@ def add_command(
             report=report,
             line_set=set_key,
             appearance=appearance,
+            model_fingerprint=model_fingerprint(model),
         )
         keys.add(**add_args)
         size_wh = size_wh or embed_size

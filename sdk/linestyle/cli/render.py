@@ -107,6 +107,7 @@ def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path |
             drawing=str(path),
             drawing_hash=digest,
             appearance=appearance,
+            model_fingerprint=model_fingerprint(model),
         )
     return keys
 
@@ -509,6 +510,10 @@ def _render_line_sets(
 
     names = sets.assign(seq).names
     stored = load_keyframes(seq.path)
+    if stored is not None and len(stored):
+        from ..render import refresh_keyframes
+
+        stored = refresh_keyframes(seq, model, stored, size, renderer)
     fallback = Keyframes({float(seq.time_codes[0]): preset_code(model, style)})
     per_set = {
         display_name(k): v for k, v in set_keyframes(stored, sets, fallback, str(seq.path)).items()

@@ -232,7 +232,14 @@ class StudioSession:
             keys = Keyframes(z_dim=self.model.z_dim)
             for rec in sorted(self.records.values(), key=lambda r: r.time):
                 if rec.code is not None:
-                    keys.add(rec.time, rec.code, rec.drawing_path, rec.drawing_hash, rec.report)
+                    keys.add(
+                        rec.time,
+                        rec.code,
+                        rec.drawing_path,
+                        rec.drawing_hash,
+                        rec.report,
+                        model_fingerprint=self._fingerprint(),
+                    )
             return keys
 
     # ------------------------------------------------------------------------------------------
@@ -750,6 +757,10 @@ class StudioSession:
         stored = load_keyframes(self.seq.path)
         if stored is None or not len(stored):
             return
+        from ..render import refresh_keyframes
+
+        # codes from another model: re-embedded from their drawings (or a one-line error)
+        stored = refresh_keyframes(self.seq, self.model, stored, self.size, self.renderer)
         stored.check_z_dim(self.model.z_dim, str(self.model.path))
         for key in stored:
             t = self.frame_time(key.time) if key.time in self else None
@@ -777,6 +788,12 @@ class StudioSession:
                 drawing_path=key.drawing,
             )
         log.info("%s: %d keyframes from the sidecar", self.seq.path, len(self.records))
+
+    def _fingerprint(self) -> str:
+        """The fingerprint of the session's model, recorded with every saved keyframe code."""
+        from ..render import model_fingerprint
+
+        return model_fingerprint(self.model)
 
     def __contains__(self, t) -> bool:
         return any(abs(float(t) - tc) < 1e-6 for tc in self.times)
@@ -809,7 +826,15 @@ class StudioSession:
                     out = self.output_dir / "keyframes" / frame_filename(rec.time, prefix=prefix)
                     write_drawing(out, rec.drawing)
                     path, digest = str(out.resolve()), file_sha256(out)
-                keys.add(rec.time, rec.code, path, digest, rec.report, line_set=line_set)
+                keys.add(
+                    rec.time,
+                    rec.code,
+                    path,
+                    digest,
+                    rec.report,
+                    line_set=line_set,
+                    model_fingerprint=self._fingerprint(),
+                )
             sidecar = save_keyframes(
                 self.seq.path,
                 keys,

@@ -41,7 +41,11 @@ __all__ = [
 ]
 
 API_NAME = "LineStyleAPI"
-SCHEMA_VERSION = 1  # bump when the meaning or layout of the lineStyle:* attributes changes
+SCHEMA_VERSION = 2  # bump when the meaning or layout of the lineStyle:* attributes changes
+# Version history (readers accept every version up to SCHEMA_VERSION; writers author the newest):
+#   1  keyframes (times, codes, drawings, hashes, reports) and settings
+#   2  + lineStyle:keyframes:modelFingerprints (issue 22); the optional appearances (#24) and line
+#      sets (#28) attributes. A version-1 layer loads unchanged (see _migrate_v1_fingerprints) and is saved as 2.
 
 SCHEMA_VERSION_ATTR = "lineStyle:schemaVersion"
 MODEL_ATTR = "lineStyle:model"
@@ -59,10 +63,16 @@ REPORTS_ATTR = "lineStyle:keyframes:reports"
 APPEARANCES_ATTR = "lineStyle:keyframes:appearances"
 KEY_LINE_SETS_ATTR = "lineStyle:keyframes:lineSets"  # per keyframe: its line set ("" = default)
 LINE_SETS_ATTR = "lineStyle:lineSets"  # JSON {name: [prim or collection paths]}
+FINGERPRINTS_ATTR = "lineStyle:keyframes:modelFingerprints"  # per keyframe: model fingerprint
+
+#: fingerprint (:func:`linestyle.render.model_fingerprint`) of the default model shipped while the
+#: schema was at version 1 (the 7619-step lite model). Version-1 keyframes without a lineStyle:model
+#: setting were embedded with it, which is what lets them be re-embedded when the default changes.
+LEGACY_DEFAULT_FINGERPRINT = "9c661bbef53f7d06489b47897023eb5c76f6cea4b87dd7834ea38d6bb52f4cd8"
 
 # Fallback values, identical to usd_plugin/schema.usda (used when the plugin is not registered).
 FALLBACKS = {
-    SCHEMA_VERSION_ATTR: 1,
+    SCHEMA_VERSION_ATTR: 2,
     MODEL_ATTR: None,  # no fallback: the bundled default model
     RESOLUTION_ATTR: (256, 256),
     STROKE_STYLE_ATTR: "",
@@ -74,6 +84,7 @@ FALLBACKS = {
     DRAWINGS_ATTR: (),
     HASHES_ATTR: (),
     REPORTS_ATTR: (),
+    FINGERPRINTS_ATTR: (),
     APPEARANCES_ATTR: (),
     KEY_LINE_SETS_ATTR: (),
     LINE_SETS_ATTR: "",
@@ -97,6 +108,7 @@ def _type_names():
         DRAWINGS_ATTR: t.AssetArray,
         HASHES_ATTR: t.StringArray,
         REPORTS_ATTR: t.StringArray,
+        FINGERPRINTS_ATTR: t.StringArray,
         APPEARANCES_ATTR: t.StringArray,
         KEY_LINE_SETS_ATTR: t.StringArray,
         LINE_SETS_ATTR: t.String,
@@ -245,13 +257,28 @@ def _check_version(prim, source: str) -> int:
     return version
 
 
+# -- migration ---------------------------------------------------------------------------------
+
+
+def _migrate_v1_fingerprints(prim, n: int) -> list[str]:
+    """Model fingerprints of a version-1 prim's keyframes (version 1 did not store them).
+
+    Without a ``lineStyle:model`` setting, version-1 codes came from the default model shipped
+    then (:data:`LEGACY_DEFAULT_FINGERPRINT`); with one, from that bundle — unknown here (""),
+    and such codes are used as they are, as version 1 did. Saving writes version 2 with these."""
+    model_attr = prim.GetAttribute(MODEL_ATTR)
+    if model_attr and model_attr.HasAuthoredValue() and model_attr.Get().path:
+        return [""] * n
+    return [LEGACY_DEFAULT_FINGERPRINT] * n
+
+
 # -- keyframes ---------------------------------------------------------------------------------
 
 
 def read_keyframes(prim, source: str | None = None) -> Keyframes:
     """The keyframes stored on a ``LineStyleAPI`` prim (an empty set when none are authored)."""
     source = source or str(prim.GetStage().GetRootLayer().identifier)
-    _check_version(prim, source)
+    version = _check_version(prim, source)
     where = f"{source}: {prim.GetPath()}"
     times = np.asarray(_get(prim, TIMES_ATTR), dtype=np.float64).reshape(-1)
     codes = np.asarray(_get(prim, CODES_ATTR), dtype=np.float32).reshape(-1)
@@ -283,6 +310,10 @@ def read_keyframes(prim, source: str | None = None) -> Keyframes:
     hashes = list(_get(prim, HASHES_ATTR))
     reports = list(_get(prim, REPORTS_ATTR))
     appearances = list(_get(prim, APPEARANCES_ATTR))
+    fingerprints = [str(v) for v in _get(prim, FINGERPRINTS_ATTR)]
+    if version < 2:
+        fingerprints = _migrate_v1_fingerprints(prim, n)
+    fingerprints = (fingerprints + [""] * n)[:n]
     interpolation = str(_get(prim, INTERPOLATION_ATTR))
     extrapolation = str(_get(prim, EXTRAPOLATION_ATTR))
     if interpolation not in ("linear", "ease"):
@@ -315,7 +346,14 @@ def read_keyframes(prim, source: str | None = None) -> Keyframes:
                 ) from None
         try:
             keys.add(
-                float(times[i]), codes[i], drawing, digest, report, appearance, line_set=key_sets[i]
+                float(times[i]),
+                codes[i],
+                drawing,
+                digest,
+                report,
+                appearance,
+                line_set=key_sets[i],
+                model_fingerprint=fingerprints[i] or None,
             )
         except KeyframeError as exc:
             raise KeyframeError(f"{where}: {exc}") from None
@@ -358,6 +396,11 @@ def write_keyframes(prim, keyframes: Keyframes, layer_dir: Path) -> None:
                 for k in keyframes
             ]
         ),
+    )
+    _set(
+        prim,
+        FINGERPRINTS_ATTR,
+        Vt.StringArray([k.model_fingerprint or "" for k in keyframes]),
     )
     if any(k.line_set for k in keyframes):
         _set(prim, KEY_LINE_SETS_ATTR, Vt.StringArray([k.line_set for k in keyframes]))

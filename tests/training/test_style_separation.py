@@ -1,0 +1,84 @@
+"""Issue 22 training terms: the cross-frame style triplet (a), per-line-family balanced
+reconstruction (c) and styles composed from the NPR layers with hard negatives (e)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from linestyle_training.data.torch_dataset import (  # noqa: E402
+    CANONICAL_STYLES,
+    compose_style,
+    family_weights,
+    npr_label_spec,
+    sample_composed,
+    style_index,
+    style_name,
+)
+from linestyle_training.losses import balanced_bce_loss, style_triplet_loss  # noqa: E402
+
+
+def _line(h=32, w=32, row=None, col=None):
+    d = torch.zeros(1, 1, h, w)
+    if row is not None:
+        d[..., row, 4:-4] = 1.0
+    if col is not None:
+        d[..., 4:-4, col] = 1.0
+    return d
+
+
+def test_triplet_is_zero_at_the_positive_and_largest_at_the_negative():
+    pos = torch.maximum(_line(row=8), _line(col=20))  # contours + an interior line
+    neg = _line(row=8)  # contours only
+    assert float(style_triplet_loss(pos.clone(), pos, neg, margin=0.5)) == 0.0
+    at_neg = float(style_triplet_loss(neg.clone(), pos, neg, margin=0.5))
+    assert at_neg == pytest.approx(1.5, rel=1e-4)  # (0 + d + 0.5 d) / d
+    halfway = float(style_triplet_loss(0.5 * (pos + neg), pos, neg, margin=0.5))
+    assert 0.0 < halfway < at_neg
+    # a generator that ignores the code (same image for both styles) gets a gradient towards x
+    pred = (0.5 * (pos + neg)).requires_grad_(True)
+    style_triplet_loss(pred, pos, neg).backward()
+    g = pred.grad[0, 0]
+    assert float(g[4:-4, 20].sum()) < 0  # raising the interior line of x lowers the loss
+    # identical drawings carry no triplet
+    assert float(style_triplet_loss(pos.clone(), pos, pos.clone())) == 0.0
+
+
+def test_family_balance_makes_a_thin_family_count_like_the_contours():
+    h = w = 64
+    contours = np.zeros((h, w), np.float32)
+    contours[4, :] = contours[-5, :] = contours[:, 4] = contours[:, -5] = 1.0  # 4 long lines
+    sc = np.zeros((h, w), np.float32)
+    sc[30, 20:30] = 1.0  # one short interior stroke
+    layers = {"contours": contours, "sc0": sc, "rv0": np.zeros_like(sc), "ar0": np.zeros_like(sc)}
+    spec = (0, None, None)
+    drawing = compose_style(layers, spec)
+    weights = family_weights(layers, spec, weight_max=100.0)
+    ink = drawing > 0.5
+    share_c = float(weights[contours > 0.5].sum() / weights[ink].sum())
+    share_s = float(weights[sc > 0.5].sum() / weights[ink].sum())
+    assert share_c == pytest.approx(0.5, abs=0.02) and share_s == pytest.approx(0.5, abs=0.02)
+    assert (weights[~ink] == 1.0).all()
+    capped = family_weights(layers, spec, weight_max=4.0)
+    assert capped.max() == pytest.approx(4.0)
+    # the BCE with these weights punishes a missing interior stroke much more
+    target = torch.from_numpy(drawing)[None, None]
+    missing = torch.where(torch.from_numpy(sc > 0.5)[None, None], -6.0, 6.0 * (2 * target - 1))
+    plain = float(balanced_bce_loss(missing, target))
+    balanced = float(balanced_bce_loss(missing, target, ink_weight=torch.from_numpy(weights)))
+    assert balanced > 3 * plain
+
+
+def test_composed_styles_and_hard_negatives():
+    rng = np.random.default_rng(0)
+    seen = set()
+    for _ in range(400):
+        x, y = sample_composed(rng)
+        assert x != y and sum(a != b for a, b in zip(x, y)) == 1  # one family differs
+        seen.add(x)
+    assert set(CANONICAL_STYLES) <= seen
+    assert style_name((None, None, None)) == "c" and style_name((0, None, 2)) == "c+sc0+ar2"
+    assert npr_label_spec("sc1-rv0-ar3") == (1, 0, 3) and npr_label_spec("canny2") is None
+    assert len({style_index(s) for s in seen}) == len(seen) and min(map(style_index, seen)) >= 1000
