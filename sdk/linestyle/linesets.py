@@ -438,14 +438,14 @@ class SetGeometryCache:
         return None if gs[0] is None else np.stack(gs)
 
 
-def set_keyframes(keyframes, sets: LineSets, fallback, where: str = "") -> dict:
+def set_keyframes(keyframes, sets: LineSets, fallback, where: str = "", quiet=False) -> dict:
     """``{set key: Keyframes}`` for every set: its own keyframes, else the default set's, else
     ``fallback`` (a Keyframes, e.g. a bundle preset held over the shot)."""
     from .keyframes import Keyframes
 
     keys = keyframes if keyframes is not None else Keyframes()
     present = set(keys.line_sets) if len(keys) else set()
-    for name in present - set(sets.keys):
+    for name in set() if quiet else present - set(sets.keys):
         log.warning("%s: keyframes of line set %r, which is not defined, are not used", where, name)
     default = keys.of_set(DEFAULT_SET) if DEFAULT_SET in present else fallback
     out = {}
@@ -453,7 +453,7 @@ def set_keyframes(keyframes, sets: LineSets, fallback, where: str = "") -> dict:
         if k in present:
             out[k] = keys.of_set(k)
         else:
-            if k != DEFAULT_SET:
+            if k != DEFAULT_SET and not quiet:
                 log.info("%s: line set %r has no keyframes; it takes the default set's", where, k)
             out[k] = default
     return out
@@ -479,10 +479,9 @@ def render_line_sets(
     preset ``style`` (or its default) is held over the shot. ``step`` renders on twos as
     :func:`linestyle.render`.
     """
+    from .errors import ConfigError
     from .keyframes import Keyframes
     from .render import RenderStats, hold_times, preset_code
-
-    from .errors import ConfigError
 
     sets = line_sets if isinstance(line_sets, LineSets) else LineSets(line_sets)
     size = tuple(size or model.size)

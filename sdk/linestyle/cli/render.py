@@ -516,7 +516,8 @@ def _render_line_sets(
         stored = refresh_keyframes(seq, model, stored, size, renderer)
     fallback = Keyframes({float(seq.time_codes[0]): preset_code(model, style)})
     per_set = {
-        display_name(k): v for k, v in set_keyframes(stored, sets, fallback, str(seq.path)).items()
+        display_name(k): v
+        for k, v in set_keyframes(stored, sets, fallback, str(seq.path), quiet=True).items()
     }
     if stroke_style == "keyframe":
         from ..strokes.appearance import appearances_of
