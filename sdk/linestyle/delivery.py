@@ -6,8 +6,9 @@ in three steps:
 1. **Working resolution** (:func:`working_size`): the delivery frame at the pixel density the model
    was trained at. Training frames film-fit the shot camera's aperture into the model's square, so
    the larger authored aperture spans ``R`` pixels; the working frame is the delivery window (the
-   aperture film-fitted to ``W × H``) at that density — a 36×24 camera delivered at 1920×1080 works
-   at 303×171, at 384×256 at 256×171. The maps are made at that size through the shot camera
+   aperture film-fitted to ``W × H``) at that density — a 36×24 camera delivered at 384×256 works
+   at 256×171; one up to 1/:data:`DENSITY_SLACK` of a tile is shrunk into one tile (1920×1080 from
+   a 36×24 camera: 303×171 → 256×144, 0.84 of the density, one generator call instead of two). The maps are made at that size through the shot camera
    (USD's film fit) with the shot-wide normalisation (DESIGN §4).
 2. **Tiles** (:func:`tile_origins`, :func:`generate_tiled`): the working maps are padded with
    background to at least ``R`` a side and the model runs on ``R × R`` tiles that overlap by at
@@ -47,6 +48,7 @@ __all__ = [
 ]
 
 MAX_SIZE = 4096  # px on a side
+DENSITY_SLACK = 0.8  # a working frame up to 1/0.8 of a tile is shrunk into one tile
 OVERLAP = 48  # px of the working frame (at least) shared by neighbouring tiles
 SNAP_RADIUS = 2.0  # working px: how far a stroke point may move onto a mesh line
 SNAP_FAMILIES = ("contours", "suggestive", "ridges", "valleys", "apparent", "creases")
@@ -72,8 +74,9 @@ def working_size(
     Training frames are the shot camera's aperture film-fitted into the model's square, so the
     larger authored aperture spans ``R`` pixels: ``ρ = R / max(aperture)`` pixels per aperture unit.
     The delivery frame's window (the aperture film-fitted to ``size``'s aspect) at that density is
-    the working frame: a 36×24 camera delivered at 1920×1080 works at 303×171, one delivered at
-    256×256 at exactly the model's frame. Without a camera: the short side at ``R``.
+    the working frame: a 36×24 camera delivered at 384×256 works at 256×171, one delivered at
+    256×256 at exactly the model's frame; a frame up to ``1 / DENSITY_SLACK`` of a tile is shrunk
+    into one tile (1920×1080: 303×171 → 256×144). Without a camera: the short side at ``R``.
     """
     width, height = (int(v) for v in size)
     res = int(min(model_size))
@@ -87,7 +90,13 @@ def working_size(
     else:
         win_h, win_v = vap * aspect, vap
     density = res / max(hap, vap)
-    return max(16, int(round(win_h * density))), max(16, int(round(win_v * density)))
+    w, h = win_h * density, win_v * density
+    # Within DENSITY_SLACK of one tile, the frame is drawn a little less dense in one tile rather
+    # than in two (half the generator's cost; training subjects vary in size by far more).
+    over = max(w, h) / res
+    if 1.0 < over <= 1.0 / DENSITY_SLACK:
+        w, h = w / over, h / over
+    return max(16, int(round(w))), max(16, int(round(h)))
 
 
 def pad_to_tiles(maps: np.ndarray, tile: int) -> np.ndarray:

@@ -98,7 +98,8 @@ def test_tiles_cover_the_working_frame_and_cross_fade_to_one():
 
     cam = Camera(np.eye(4), 50.0, 36.0, 24.0)  # a 3:2 back: training frames fit 36 mm into 256 px
     assert working_size((256, 256), (256, 256), cam) == (256, 256)  # the model's own frame
-    assert working_size((1920, 1080), (256, 256), cam) == (303, 171)
+    assert working_size((1920, 1080), (256, 256), cam) == (256, 144)  # 303x171 shrunk to one tile
+    assert working_size((2560, 1080), (256, 256), cam) == (405, 171)  # beyond the slack: 2 tiles
     assert working_size((384, 256), (256, 256), cam) == (256, 171)
     assert working_size((256, 1024), (256, 256), cam) == (256, 1024)
     wide = Camera(np.eye(4), 50.0, 36.0, 20.25)
