@@ -16,7 +16,8 @@ def build_scene(frames: int = 48, resolution: tuple[int, int] = (320, 240)):
     """Reset Blender to an empty file and build the character; return ``(scene, mesh, armature)``.
 
     A three-bone armature (root, spine, neck) deforms a subdivided capsule with a head-like bulge
-    (≈ 8k vertices, automatic weights); the root walks, the spine and neck bend and twist.
+    (9.6k vertices, automatic weights); the root walks, the spine and neck bend and twist, and an
+    animated shape key ("Belly", exported as a USD blend shape) swells the waist mid-shot.
     """
     bpy.ops.wm.read_homefile(use_empty=True)  # keeps the preferences (and enabled extensions)
     scene = bpy.context.scene
@@ -59,6 +60,16 @@ def build_scene(frames: int = 48, resolution: tuple[int, int] = (320, 240)):
     rig.select_set(True)
     bpy.context.view_layer.objects.active = rig
     bpy.ops.object.parent_set(type="ARMATURE_AUTO")
+
+    body.shape_key_add(name="Basis")
+    belly = body.shape_key_add(name="Belly", from_mix=False)
+    for v, kv in zip(mesh.vertices, belly.data):
+        z = v.co.z
+        grow = 1.0 + 0.35 * math.exp(-(((z + 0.1) / 0.3) ** 2))
+        kv.co = (v.co.x * grow, v.co.y * grow, v.co.z)
+    for f, value in ((1, 0.0), (frames // 2, 1.0), (frames, 0.2)):
+        belly.value = value
+        belly.keyframe_insert("value", frame=f)
 
     pose = rig.pose.bones
     for pb in pose:

@@ -275,7 +275,8 @@ def test_export_writes_override_layer_and_is_cached(addon, scene):
     assert stage.GetPrimAtPath(target).IsA(UsdGeom.Camera)
     assert str(target) == session.camera
     assert stage.GetStartTimeCode() == 1 and stage.GetEndTimeCode() == 48
-    assert any(p.GetTypeName() == "Skeleton" for p in stage.Traverse())  # UsdSkel, not baked
+    types = {p.GetTypeName() for p in stage.Traverse()}
+    assert {"Skeleton", "BlendShape"} <= types  # UsdSkel and the shape key, not baked
     assert len(session.seq.time_codes) == 48
     # A change the export depends on re-exports; moving the playhead does not.
     scene.frame_set(30)
