@@ -625,14 +625,22 @@ def embed_line_set(model, drawing, maps, labels, index: int, name: str = "", **k
 
 
 def embed_at(seq, model, t: float, drawing: np.ndarray, sets: LineSets, name: str, size, **kw):
-    """Embed ``drawing`` (ink = 1, at ``size``) as set ``name``'s keyframe at frame ``t``."""
+    """Embed ``drawing`` (ink = 1, at ``size``) as set ``name``'s keyframe at frame ``t``.
+
+    Returns ``(z, report, ignored_fraction, set_drawing, set_maps)`` — the last two are what the
+    code was embedded from (the drawing less the ink off the set; the set's maps)."""
+    from .embed import training_stroke_width
     from .maps import geometry_maps
 
     key = sets.check(name, str(seq.path))
     assignment = sets.assign(seq)
     maps = geometry_maps(seq, t, size=size)
     labels = assignment.pixel_labels(seq.frame(t), maps.visibility.face_id, seq.cache)
-    return embed_line_set(model, drawing, maps, labels, assignment.index(key), key, **kw)
+    index = assignment.index(key)
+    z, report, ignored = embed_line_set(model, drawing, maps, labels, index, key, **kw)
+    reach = 2.0 * training_stroke_width(model.size) + 1.0
+    target, _ = set_drawing(drawing, labels, index, reach)
+    return z, report, ignored, target, set_maps(maps.data, labels, index)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -321,6 +321,21 @@ def test_cli_line_set_definitions_and_errors(shot, tmp_path):
     )
     assert r.returncode == 2 and "no line set 'villain'" in r.stderr
     _cli("keyframes", "add", local, "--frame", 1, "--code", code, "--line-set", "hero")
+    # a drawing over the whole scene, embedded for the hero: the ink off the hero is ignored
+    seq = ls.open_stage(local)
+    frame, _ = npr_line_sets(seq, 2, (64, 64), LineSets({"hero": ["/Root/Character"]}),
+                             {"*": ALL})  # fmt: skip
+    drawing = tmp_path / "whole.png"
+    ls.imaging.write_drawing(drawing, frame.composite)
+    r = _cli("keyframes", "add", local, "--frame", 2, "--drawing", drawing, "--line-set", "hero",
+             "--model", TINY)  # fmt: skip
+    notice = [line for line in r.stderr.splitlines() if "ignored" in line]
+    assert (
+        len(notice) == 1
+        and "line set 'hero'" in notice[0]
+        and "% of the drawing's ink" in notice[0]
+    )
+    r = _cli("keyframes", "remove", local, "--frame", 2, "--line-set", "hero")
     listing = _cli("keyframes", "list", local).stdout
     assert "line set hero: /Root.collection:character  (1 keyframe(s))" in listing
     assert "[hero]" in listing

@@ -157,11 +157,13 @@ def _embed(seq, t: float, drawing_path: Path, model, size, line_sets=None, line_
         from ..linesets import embed_at
 
         try:
-            z, report, _ = embed_at(seq, model, t, drawing, line_sets, line_set, size)
+            z, report, _, drawing, maps = embed_at(
+                seq, model, t, drawing, line_sets, line_set, size
+            )
         except DrawingError as exc:
             raise DrawingError(f"{drawing_path}: frame {_fmt(t)}: {exc}") from None
+        # the appearance below is learned from what the code was: the set's ink on its maps
         code, report = z, report.as_dict() if hasattr(report, "as_dict") else report
-        maps = geometry_maps(seq, t, size=size)
     else:
         maps = geometry_maps(seq, t, size=size)
         result = model.embed(drawing, maps)
