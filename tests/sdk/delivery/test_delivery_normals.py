@@ -7,7 +7,8 @@ from __future__ import annotations
 import linestyle as ls
 import numpy as np
 import pytest
-from _usdref import add_camera, cube_polys, gf_camera, new_stage, project, reference_mask
+from _usdref import add_camera, cube_polys, gf_camera, iou, new_stage, project, reference_mask
+from linestyle.raster import Rasterizer
 from scipy import ndimage
 
 
@@ -179,6 +180,10 @@ def test_authored_normals_shade_the_maps(tmp_path):
         d = dirs.reshape(size[1], size[0], 3)[on_box]
         exact = np.abs(np.einsum("ij,ij->i", fn, -d))
         results[with_normals] = np.abs(maps["ndotv"][on_box] - exact)
+        from pxr import Usd
+
+        reference = reference_mask(Usd.Stage.Open(str(path)), "/World/Camera", size)
+        assert iou(maps.mask, reference) >= 0.99  # splitting at hard edges leaves no crack
         if with_normals:
             assert frame.weld is not None and frame.normals is not None
             assert len(np.unique(frame.weld[box_range.vertex_start : box_range.vertex_stop])) == 8
@@ -245,5 +250,14 @@ def test_small_prop_beside_a_large_ground_keeps_its_creases(tmp_path):
         assert hit.mean() >= 0.9, (a, b, hit.mean())
         checked += 1
     assert checked >= 6
+    # the crate's silhouette (the ground reaches behind the camera: the Pillow reference has no
+    # clipping, so the ground is left out of it)
+    frame = seq.frame(0)
+    crate = next(r for r in frame.meshes if r.path == "/World/Crate")
+    with Rasterizer(size) as raster:
+        fid = raster.render(frame).face_id
+    ours = (fid >= crate.face_start) & (fid < crate.face_stop)
+    polys = [world[q] for q in quads]
+    assert iou(ours, reference_mask(stage, "/World/Camera", size, polygons=polys)) >= 0.99
     levels = ls.npr.levels.for_sequence(seq)
     assert levels.mesh_radii["/World/Crate"] < 0.02 * levels.radius  # the prop is tiny in the shot
