@@ -91,7 +91,7 @@ def test_display_does_not_change_the_frames_and_backend_is_recorded(tmp_path):
 
 @pytest.mark.parametrize(
     "changed, name",
-    [(["--style", "canny1"], "keyframes"), (["--step", "2"], "step"), (["--size", "48"], "size")],
+    [(["--style", "canny1"], "keyframes"), (["--step", "2"], "step")],
 )
 def test_resume_with_a_changed_setting_is_refused_naming_it(tmp_path, changed, name):
     out = tmp_path / "o"

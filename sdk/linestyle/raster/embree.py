@@ -29,9 +29,16 @@ class EmbreeBackend:
             from embreex import rtcore_scene  # noqa: F401
             from embreex.mesh_construction import TriangleMesh  # noqa: F401
         except ImportError as exc:
-            raise EmbreeUnavailable(
-                f"embreex is not installed ({exc}); pip install embreex"
-            ) from None
+            import platform
+
+            machine = platform.machine().lower()
+            hint = (
+                "pip install 'linestyle[embree]'"
+                if machine in ("x86_64", "amd64")
+                else f"embreex has no wheels for {machine}; use the OpenGL backend (EGL or "
+                "PYOPENGL_PLATFORM=osmesa, Mesa's llvmpipe works without a GPU)"
+            )
+            raise EmbreeUnavailable(f"embreex is not installed ({exc}); {hint}") from None
         self._scene = None
         self._scene_key = None
         self._centre = np.zeros(3)
