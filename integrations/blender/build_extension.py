@@ -40,13 +40,64 @@ PLATFORM_TAGS = {
 }
 
 
-def runtime_requirements() -> list[str]:
-    """The SDK's runtime dependencies from pyproject.toml, without usd-core and numpy."""
+# Environment markers are evaluated for the target platform, not the machine building the zip.
+MARKER_ENV = {
+    "linux-x64": {
+        "sys_platform": "linux",
+        "platform_system": "Linux",
+        "platform_machine": "x86_64",
+    },
+    "linux-arm64": {
+        "sys_platform": "linux",
+        "platform_system": "Linux",
+        "platform_machine": "aarch64",
+    },
+    "macos-arm64": {
+        "sys_platform": "darwin",
+        "platform_system": "Darwin",
+        "platform_machine": "arm64",
+    },
+    "macos-x64": {
+        "sys_platform": "darwin",
+        "platform_system": "Darwin",
+        "platform_machine": "x86_64",
+    },
+    "windows-x64": {
+        "sys_platform": "win32",
+        "platform_system": "Windows",
+        "platform_machine": "AMD64",
+    },
+}
+
+
+def runtime_requirements(platform: str | None = None) -> list[str]:
+    """The SDK's runtime dependencies from pyproject.toml, without usd-core and numpy; with
+    ``platform``, those whose environment marker holds there (markers stripped)."""
     import tomllib
 
     deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
     name = re.compile(r"^\s*([A-Za-z0-9_.\-]+)")
-    return [d for d in deps if name.match(d).group(1).lower() not in NEVER]
+    deps = [d for d in deps if name.match(d).group(1).lower() not in NEVER]
+    if platform is None:
+        return deps
+    try:
+        from packaging.markers import Marker
+    except ImportError:
+        from pip._vendor.packaging.markers import Marker
+    env = {
+        "python_version": PYTHON_VERSION,
+        "python_full_version": PYTHON_VERSION + ".0",
+        "implementation_name": "cpython",
+        "platform_python_implementation": "CPython",
+        "os_name": "nt" if platform.startswith("windows") else "posix",
+        **MARKER_ENV[platform],
+    }
+    out = []
+    for dep in deps:
+        spec, _, marker = dep.partition(";")
+        if not marker.strip() or Marker(marker.strip()).evaluate(env):
+            out.append(spec.strip())
+    return out
 
 
 def find_blender_ext() -> Path:
@@ -83,11 +134,11 @@ def download_wheels(folder: Path, platforms: list[str]) -> list[Path]:
         check=True,
     )
     name = re.compile(r"^\s*([A-Za-z0-9_.\-]+)")
-    reqs = runtime_requirements()
-    alone = [r for r in reqs if name.match(r).group(1).lower() in NO_DEPS]
-    rest = [r for r in reqs if r not in alone]
-    rest += [d for r in alone for d in NO_DEPS[name.match(r).group(1).lower()]]
     for plat in platforms:
+        reqs = runtime_requirements(plat)
+        alone = [r for r in reqs if name.match(r).group(1).lower() in NO_DEPS]
+        rest = [r for r in reqs if r not in alone]
+        rest += [d for r in alone for d in NO_DEPS[name.match(r).group(1).lower()]]
         tags = [a for tag in PLATFORM_TAGS[plat] for a in ("--platform", tag)]
         common = [
             sys.executable,

@@ -7,6 +7,7 @@ fitting, so the square holds the whole Blender frame) and the Blender frame is c
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 import time
 from pathlib import Path
@@ -15,7 +16,9 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-RENDERER = "embree"  # never an OpenGL context of our own inside Blender's process
+# Never an OpenGL context of our own inside Blender's process where embree exists (x86-64);
+# elsewhere (arm64: no embreex wheel) the SDK's own choice (EGL/OSMesa, off Blender's context).
+RENDERER = "embree" if importlib.util.find_spec("embreex") is not None else "auto"
 
 
 def sdk():
