@@ -3,7 +3,8 @@
     PYTHONPATH=sdk .venv-blender/bin/python integrations/blender/make_doc_images.py docs/images
 
 Writes ``blender_walkthrough.png`` (per frame: Blender's Workbench render of the character, the
-linestyle frame, the Grease Pencil result rendered by Blender, and the two over each other) and
+linestyle frame as generated and in the keyframe's learned appearance (the default), the Grease
+Pencil result rendered by Blender, and the two over each other) and
 ``blender_keyframe.png`` (the Grease Pencil keyframe sketch — NPR preview — over the Workbench view).
 """
 
@@ -75,6 +76,13 @@ def main(out: Path) -> None:
     sketch = workbench(scene, tmp / "sketch.png", 21, show_gp=(ops.SKETCH,), size=(640, 480))
     bpy.ops.linestyle.add_keyframe()
     jobs.current().wait()
+    frames = ",".join(map(str, SHOW))
+    s.use_appearance = False
+    s.output_dir = str(tmp / "generated")
+    bpy.ops.linestyle.render(frames=frames)
+    jobs.current().wait()
+    s.use_appearance = True
+    s.output_dir = str(tmp / "frames")
     bpy.ops.linestyle.render()
     job = jobs.current()
     job.wait()
@@ -85,13 +93,17 @@ def main(out: Path) -> None:
         lines = np.asarray(
             Image.open(Path(s.output_dir) / f"frame.{t:04d}.png").convert("RGB").resize((320, 240))
         )
+        generated = np.asarray(
+            Image.open(tmp / "generated" / f"frame.{t:04d}.png").convert("RGB").resize((320, 240))
+        )
         gp_only = workbench(scene, tmp / f"gp{t}.png", t, show_mesh=False, show_gp=(ops.RESULT,))
         both = workbench(scene, tmp / f"both{t}.png", t, show_gp=(ops.RESULT,))
         rows.append(
             np.concatenate(
                 [
                     label(shaded, f"Workbench, frame {t}"),
-                    label(lines, "linestyle frame (PNG)"),
+                    label(generated, "as generated (appearance off)"),
+                    label(lines, "linestyle frame (PNG, default)"),
                     label(gp_only, "Grease Pencil result"),
                     label(both, "Workbench + Grease Pencil"),
                 ],
