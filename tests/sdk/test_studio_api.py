@@ -375,7 +375,7 @@ def test_rejected_uploads(make_client):
     assert r.status_code == 404  # nothing to replace
     assert client.delete("/api/keyframes/10", headers=AUTH).status_code == 404
     assert client.get("/api/keyframes/10/drawing.png", headers=AUTH).status_code == 404
-    assert client.get("/api/keyframes", headers=AUTH).json() == {"keyframes": []}
+    assert client.get("/api/keyframes", headers=AUTH).json()["keyframes"] == []
 
 
 # -- progressive update ----------------------------------------------------------------------------
@@ -704,3 +704,225 @@ def test_cli_serves_on_loopback_with_the_printed_token(shot, tmp_path):
     finally:
         proc.terminate()
         proc.wait(10)
+
+
+# -- never lose work: journal, undo, drafts --------------------------------------------------------
+def keys_of(client) -> dict[float, dict]:
+    return {k["frame"]: k for k in client.get("/api/keyframes", headers=AUTH).json()["keyframes"]}
+
+
+def test_journal_restores_unsaved_keyframes_on_the_next_start(
+    make_client, model, monkeypatch, tmp_path
+):
+    first = make_client()
+    s1 = session_of(first)
+    job = upload(first, 6, npr_drawing(first, 6)).json()["job"]
+    assert wait_job(first, job["id"])["state"] == "done"
+    # The server stops while the second keyframe is in L-BFGS: it is journalled at z0.
+    slow_embedding(monkeypatch, model)
+    s1.embed_budget = 60.0
+    job = upload(first, 30, npr_drawing(first, 30)).json()["job"]
+    end = time.monotonic() + 20
+    while first.get(f"/api/jobs/{job['id']}", headers=AUTH).json()["phase"] != "refine":
+        assert time.monotonic() < end, "the job never reached the refinement"
+        time.sleep(0.02)
+    before = keys_of(first)
+    assert before[6.0]["stage"] == "refined" and before[30.0]["stage"] == "z0"
+    assert first.get("/api/keyframes", headers=AUTH).json()["unsaved"]["count"] == 2
+    folder = s1.journal.folder
+    assert folder.parent == tmp_path / "out" / "journal"
+    # Only complete files: the manifest and one .npy per drawing, no temporary names.
+    assert sorted(p.name for p in folder.iterdir() if p.is_file())[-1] == "manifest.json"
+    assert len(list(folder.glob("drawing-*.npy"))) == 2
+    assert not [p for p in folder.rglob("*") if p.name.startswith(".")]
+    s1.close()  # the server stops (Ctrl+C) without a save
+
+    second = make_client()
+    s2 = session_of(second)
+    after = keys_of(second)
+    assert sorted(after) == [6.0, 30.0]
+    for t in (6.0, 30.0):
+        assert after[t]["drawing_hash"] == before[t]["drawing_hash"]
+        assert after[t]["has_drawing"] and not after[t]["saved"]
+        np.testing.assert_array_equal(s2.records[t].drawing, s1.records[t].drawing)
+    # The refined keyframe comes back with its exact code and report; the other is refined now.
+    assert after[6.0]["code_hash"] == before[6.0]["code_hash"]
+    assert after[6.0]["report"] == before[6.0]["report"]
+    np.testing.assert_array_equal(s2.records[6.0].code, s1.records[6.0].code)
+    info = second.get("/api/shot", headers=AUTH).json()
+    assert info["restored"]["keyframes"] == [6.0, 30.0]
+    assert info["unsaved"]["count"] == 2 and "restored 2 keyframe(s)" in info["notices"][0]
+    restore = [j for j in second.get("/api/jobs", headers=AUTH).json()["jobs"]
+               if j["kind"] == "restore"]  # fmt: skip
+    assert len(restore) == 1
+    assert wait_job(second, restore[0]["id"])["state"] == "done"
+    assert keys_of(second)[30.0]["stage"] == "refined"
+    # Saved: the journal says nothing is unsaved, and the next start reads the sidecar.
+    from linestyle.usd import sidecar_path
+
+    try:
+        saved = second.post("/api/save", headers=AUTH).json()
+        assert saved["unsaved"]["count"] == 0
+        assert all(k["saved"] for k in keys_of(second).values())
+        s2.close()
+        third = make_client()
+        keys = keys_of(third)
+        assert [(t, k["source"]) for t, k in keys.items()] == [(6.0, "sidecar"), (30.0, "sidecar")]
+        assert session_of(third).restored["keyframes"] == []
+    finally:
+        sidecar_path(s1.seq.path).unlink(missing_ok=True)
+
+
+def test_journal_from_another_model_embeds_the_drawings_again(make_client, monkeypatch):
+    from linestyle.studio import session as session_module
+
+    first = make_client()
+    job = upload(first, 12, npr_drawing(first, 12)).json()["job"]
+    assert wait_job(first, job["id"])["state"] == "done"
+    digest = keys_of(first)[12.0]["drawing_hash"]
+    session_of(first).close()
+    monkeypatch.setattr(session_module, "model_id", lambda model: "another-model")
+    second = make_client()
+    key = keys_of(second)[12.0]
+    assert key["drawing_hash"] == digest and key["stage"] in ("queued", "z0", "refined")
+    assert "embedded again" in session_of(second).notices[0]
+    second.app.state.session.jobs.wait_idle(30)
+    assert keys_of(second)[12.0]["stage"] == "refined"
+
+
+def test_a_damaged_journal_is_ignored(make_client):
+    first = make_client()
+    job = upload(first, 12, npr_drawing(first, 12), refine=False).json()["job"]
+    assert wait_job(first, job["id"])["state"] == "done"
+    session_of(first).close()
+    session_of(first).journal.manifest_path.write_text("{ not json")
+    second = make_client()
+    assert keys_of(second) == {}
+
+
+def test_delete_then_undo_restores_the_keyframe_exactly(client):
+    job = upload(client, 20, npr_drawing(client, 20)).json()["job"]
+    assert wait_job(client, job["id"])["state"] == "done"
+    before = keys_of(client)[20.0]
+    png = client.get("/api/keyframes/20/drawing.png", headers=AUTH).content
+    frame = client.get("/api/frame/20/drawing.png", headers=AUTH).content
+    r = client.delete("/api/keyframes/20", headers=AUTH)
+    assert r.status_code == 202 and r.json()["undo"] == "api/keyframes/20/restore"
+    assert wait_job(client, r.json()["job"]["id"])["state"] == "done"
+    assert keys_of(client) == {}
+    r = client.post("/api/keyframes/20/restore", headers=AUTH)
+    assert r.status_code == 202 and r.json()["job"]["kind"] == "restore"
+    assert wait_job(client, r.json()["job"]["id"])["state"] == "done"
+    after = keys_of(client)[20.0]
+    assert after == before  # drawing hash, code hash, stage, report, revision
+    assert client.get("/api/keyframes/20/drawing.png", headers=AUTH).content == png
+    assert client.get("/api/frame/20/drawing.png", headers=AUTH).content == frame
+    # Nothing left to undo; a keyframe added over a deleted one cannot be overwritten by undo.
+    assert client.post("/api/keyframes/20/restore", headers=AUTH).status_code == 409
+    client.delete("/api/keyframes/20", headers=AUTH)
+    job = upload(client, 20, npr_drawing(client, 20, "sc3-rv3-ar3"), refine=False).json()["job"]
+    wait_job(client, job["id"])
+    assert client.post("/api/keyframes/20/restore", headers=AUTH).status_code == 409
+    client.delete("/api/keyframes/20", headers=AUTH)
+    session_of(client).jobs.wait_idle(10)
+    assert client.post("/api/keyframes/21/restore", headers=AUTH).status_code == 404
+
+
+def test_drafts_are_kept_until_they_become_a_keyframe(make_client):
+    client = make_client()
+    sheet = np.zeros((128, 128, 4), np.uint8)
+    sheet[40:44, 10:100, 3] = 255
+    buf = io.BytesIO()
+    Image.fromarray(sheet).save(buf, "PNG")
+    data = buf.getvalue()
+    head = {**AUTH, "Content-Type": "image/png"}
+    assert client.put("/api/drafts/7", headers=head, content=data).status_code == 200
+    assert client.put("/api/drafts/9", headers=head, content=data).status_code == 200
+    assert client.get("/api/drafts", headers=AUTH).json()["drafts"] == [7.0, 9.0]
+    assert client.get("/api/drafts/7", headers=AUTH).content == data
+    assert client.put("/api/drafts/7", headers=AUTH, content=data).status_code == 415
+    bad = client.put("/api/drafts/7", headers=head, content=b"\x89PNG nope")
+    assert bad.status_code == 400
+    assert client.put("/api/drafts/99", headers=head, content=data).status_code == 404
+    assert client.get("/api/drafts/8", headers=AUTH).status_code == 404
+    session_of(client).close()
+    # A new start of the studio finds them.
+    again = make_client()
+    assert again.get("/api/shot", headers=AUTH).json()["drafts"] == [7.0, 9.0]
+    assert again.get("/api/drafts/9", headers=AUTH).content == data
+    assert again.delete("/api/drafts/9", headers=AUTH).json()["deleted"] is True
+    # Adding the keyframe at 7 retires its draft.
+    job = upload(again, 7, npr_drawing(again, 7), refine=False).json()["job"]
+    wait_job(again, job["id"])
+    assert again.get("/api/drafts", headers=AUTH).json()["drafts"] == []
+
+
+def test_compare_shows_the_ink_the_model_dropped(client):
+    """A hatched patch on the empty paper around the shape: the generator, which draws from the
+    geometry, cannot reproduce it, so the comparison reports that ink as dropped."""
+    ink = decode(npr_drawing(client, 16)) < 128
+    drawing = ink.astype(np.float32)
+    drawing[2:14, 2:14] = 0
+    drawing[2:14:2, 2:14] = 1.0  # hatching in the top-left corner (background there)
+    job = upload(client, 16, png_bytes(drawing)).json()["job"]
+    assert wait_job(client, job["id"])["state"] == "done"
+    info = client.get("/api/keyframes/16/compare", headers=AUTH).json()
+    assert info["frame"] == 16.0 and info["stage"] == "refined"
+    assert info["loss"] is not None and info["loss"] <= info["z0_loss"]
+    assert info["ink"] == int((drawing > 0.5).sum())
+    assert 0.0 < info["dropped_ink"] < 1.0 and 0.0 <= info["added_ink"] <= 1.0
+    assert info["unpaired_ink"] is None  # the stroke-appearance stage has not measured it
+    mask = decode(client.get("/api/keyframes/16/dropped.png", headers=AUTH).content)
+    red = mask[..., 3] > 0
+    assert red[2:14, 2:14].sum() > 0.5 * (drawing[2:14, 2:14] > 0.5).sum()
+    assert red.sum() == round(info["dropped_ink"] * info["ink"])
+    assert client.get("/api/keyframes/17/compare", headers=AUTH).status_code == 404
+
+
+def test_progress_names_the_frame_it_works_on(make_client, monkeypatch):
+    import re
+
+    from linestyle.studio.jobs import JobContext
+
+    seen = []
+    original = JobContext.progress
+
+    def record(self, fraction, phase=None, message=None, frame=None):
+        original(self, fraction, phase, message, frame)
+        seen.append((self.job.frame, self.job.focus, self.job.message))
+
+    monkeypatch.setattr(JobContext, "progress", record)
+    client = make_client()
+    first = upload(client, 8, npr_drawing(client, 8), refine=False).json()["job"]
+    wait_job(client, first["id"])
+    r = client.post("/api/keyframes/8/refine", headers=AUTH)  # queued behind ...
+    job = upload(client, 40, npr_drawing(client, 40)).json()["job"]  # ... this one, which wins
+    assert wait_job(client, job["id"])["state"] == "done"
+    assert wait_job(client, r.json()["job"]["id"])["state"] == "cancelled"
+    mine = [(focus, msg) for frame, focus, msg in seen if frame == 40.0]
+    named = [(focus, int(m.group(1))) for focus, msg in mine
+             if (m := re.search(r"frame (\d+)", msg or ""))]  # fmt: skip
+    assert {n for _, n in named} >= {8, 40}  # the job for 40 also refined 8 ...
+    assert all(focus == n for focus, n in named)  # ... and said so with the right frame
+
+
+def test_export_archive_downloads_every_file(client):
+    import zipfile
+
+    r = client.post("/api/export", headers=AUTH, json={"kind": "png"})
+    job = wait_job(client, r.json()["job"]["id"], timeout=60)
+    r = client.get(f"/api/jobs/{job['id']}/archive.zip", headers=AUTH)
+    assert r.status_code == 200 and r.headers["content-type"] == "application/zip"
+    assert r.headers["content-disposition"].endswith('.zip"')
+    names = zipfile.ZipFile(io.BytesIO(r.content)).namelist()
+    assert names == job["result"]["files"] and len(names) == 48
+    assert client.get("/api/jobs/nope/archive.zip", headers=AUTH).status_code == 404
+
+
+def test_an_old_link_in_a_browser_gets_a_page_that_says_what_to_do(client):
+    r = client.get("/?token=old-token", headers={"Sec-Fetch-Mode": "navigate",
+                                                  "Accept": "text/html"})  # fmt: skip
+    assert r.status_code == 403 and r.headers["content-type"].startswith("text/html")
+    assert "open the URL the studio printed" in r.text and "old-token" not in r.text
+    r = client.get("/api/shot", headers={"X-LineStyle-Token": "old", "Sec-Fetch-Mode": "cors"})
+    assert r.status_code == 403 and "restarted" in r.json()["error"]

@@ -206,6 +206,10 @@ def create_app(
                 },
                 "export_kinds": ["png", "gif", "svg"],
                 "version": session.version,
+                "unsaved": session.unsaved(),
+                "restored": session.restored,
+                "notices": list(session.notices),
+                "drafts": session.draft_times(),
             }
         )
 
@@ -285,7 +289,7 @@ def create_app(
 
     # -- keyframes -----------------------------------------------------------------------
     async def list_keyframes(request: Request):
-        return _json({"keyframes": session.keyframe_list()})
+        return _json({"keyframes": session.keyframe_list(), "unsaved": session.unsaved()})
 
     async def _upload(request: Request, need_frame: bool):
         ctype = request.headers.get("content-type", "")
@@ -321,7 +325,7 @@ def create_app(
 
     async def add_keyframe(request: Request):
         t, drawing, refine = await _upload(request, need_frame=True)
-        job = session.add_keyframe(t, drawing, refine=refine, replace=False)
+        job = await run_in_threadpool(session.add_keyframe, t, drawing, refine, False)
         return _json({"job": job.to_dict(), "keyframe": _key(t)}, status=202)
 
     async def replace_keyframe(request: Request):
@@ -329,13 +333,53 @@ def create_app(
         if t not in session.records:
             raise StudioHTTPError(404, f"no keyframe at frame {t:g} to replace")
         _, drawing, refine = await _upload(request, need_frame=False)
-        job = session.add_keyframe(t, drawing, refine=refine, replace=True)
+        job = await run_in_threadpool(session.add_keyframe, t, drawing, refine, True)
         return _json({"job": job.to_dict(), "keyframe": _key(t)}, status=202)
 
     async def delete_keyframe(request: Request):
         t = frame_of(request)
-        job = session.delete_keyframe(t)
-        return _json({"job": job.to_dict(), "deleted": t}, status=202)
+        job = await run_in_threadpool(session.delete_keyframe, t)
+        return _json({"job": job.to_dict(), "deleted": t, "undo": f"api/keyframes/{t:g}/restore"},
+                     status=202)  # fmt: skip
+
+    async def restore_keyframe(request: Request):
+        t = frame_of(request)
+        job = await run_in_threadpool(session.restore_keyframe, t)
+        return _json({"job": job.to_dict(), "keyframe": _key(t)}, status=202)
+
+    async def compare_keyframe(request: Request):
+        t = frame_of(request)
+        info, _ = await run_in_threadpool(session.compare, t)
+        return _json(info)
+
+    async def dropped_png(request: Request):
+        import numpy as np
+
+        t = frame_of(request)
+        _, dropped = await run_in_threadpool(session.compare, t)
+        rgba = np.zeros(dropped.shape + (4,), np.uint8)
+        rgba[dropped] = (214, 40, 40, 255)
+        return _png(encode_png(rgba))
+
+    # -- drafts (the sheet of a frame that is not a keyframe yet) ------------------------------
+    async def list_drafts(request: Request):
+        return _json({"drafts": session.draft_times()})
+
+    async def get_draft(request: Request):
+        t = frame_of(request)
+        return _png(await run_in_threadpool(session.draft, t))
+
+    async def put_draft(request: Request):
+        t = frame_of(request)
+        if not request.headers.get("content-type", "").startswith("image/png"):
+            raise StudioHTTPError(415, "send the draft as the request body, Content-Type image/png")
+        data = await request.body()
+        await run_in_threadpool(session.put_draft, t, data)
+        return _json({"draft": t})
+
+    async def delete_draft(request: Request):
+        t = frame_of(request)
+        return _json({"draft": t, "deleted": await run_in_threadpool(session.drop_draft, t)})
 
     async def refine_keyframe(request: Request):
         t = frame_of(request)
@@ -374,6 +418,46 @@ def create_app(
         job = job_of(request)
         session.jobs.cancel(job.id)
         return _json(job.to_dict())
+
+    def export_files(job) -> list[Path]:
+        files = (job.result or {}).get("files") if job.kind == "export" else None
+        if not files:
+            raise StudioHTTPError(404, f"job {job.id} has no files (not a finished export)")
+        return [session.output_dir / f for f in files]  # names the server chose and recorded
+
+    async def job_archive(request: Request):
+        """Every file of an export job in one ZIP (stored: PNG and GIF are compressed already)."""
+        import tempfile
+        import zipfile
+
+        job = job_of(request)
+        paths = export_files(job)
+        stem = Path((job.result or {}).get("files")[0]).parts[0].split(".")[0]
+
+        def build():
+            spool = tempfile.SpooledTemporaryFile(max_size=64 * 1024 * 1024)
+            with zipfile.ZipFile(spool, "w") as zf:
+                for path in paths:
+                    kind = zipfile.ZIP_DEFLATED if path.suffix == ".svg" else zipfile.ZIP_STORED
+                    zf.write(path, path.relative_to(session.output_dir).as_posix(), kind)
+            spool.seek(0)
+            return spool
+
+        spool = await run_in_threadpool(build)
+
+        def chunks():
+            try:
+                while block := spool.read(1 << 20):
+                    yield block
+            finally:
+                spool.close()
+
+        return StreamingResponse(
+            chunks(),
+            media_type="application/zip",
+            headers={"content-disposition": f'attachment; filename="{stem}.zip"',
+                     "cache-control": "no-store"},
+        )  # fmt: skip
 
     async def job_file(request: Request):
         job = job_of(request)
@@ -461,6 +545,14 @@ def create_app(
         Route("/api/keyframes/{t}", delete_keyframe, methods=["DELETE"]),
         Route("/api/keyframes/{t}/drawing.png", key_drawing, methods=["GET"]),
         Route("/api/keyframes/{t}/refine", refine_keyframe, methods=["POST"]),
+        Route("/api/keyframes/{t}/restore", restore_keyframe, methods=["POST"]),
+        Route("/api/keyframes/{t}/compare", compare_keyframe, methods=["GET"]),
+        Route("/api/keyframes/{t}/dropped.png", dropped_png, methods=["GET"]),
+        Route("/api/drafts", list_drafts, methods=["GET"]),
+        Route("/api/drafts/{t}", get_draft, methods=["GET"]),
+        Route("/api/drafts/{t}", put_draft, methods=["PUT"]),
+        Route("/api/drafts/{t}", delete_draft, methods=["DELETE"]),
+        Route("/api/jobs/{job}/archive.zip", job_archive, methods=["GET"]),
         Route("/api/jobs", list_jobs, methods=["GET"]),
         Route("/api/jobs/{job}", get_job, methods=["GET"]),
         Route("/api/jobs/{job}/cancel", cancel_job, methods=["POST"]),

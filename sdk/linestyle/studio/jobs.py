@@ -43,7 +43,9 @@ class Job:
     kind: str
     lane: str
     fn: Callable[[JobContext], dict | None] = field(repr=False)
-    frame: float | None = None
+    frame: float | None = None  # the frame the job was asked for (the edited keyframe)
+    # The frame the job works on now (a job also finishes other keyframes left unrefined).
+    focus: float | None = None
     state: str = "queued"
     progress: float = 0.0
     phase: str = "queued"
@@ -81,6 +83,7 @@ class Job:
             "kind": self.kind,
             "lane": self.lane,
             "frame": self.frame,
+            "focus": self.focus if self.focus is not None else self.frame,
             "state": self.state,
             "progress": round(float(self.progress), 4),
             "phase": self.phase,
@@ -113,14 +116,21 @@ class JobContext:
             raise JobCancelled(self.job.id)
 
     def progress(
-        self, fraction: float, phase: str | None = None, message: str | None = None
+        self,
+        fraction: float,
+        phase: str | None = None,
+        message: str | None = None,
+        frame: float | None = None,
     ) -> None:
+        """Report progress; ``frame`` is the frame the message is about (``job.focus``)."""
         with self._manager._lock:
             self.job.progress = min(max(float(fraction), 0.0), 1.0)
             if phase is not None:
                 self.job.phase = phase
             if message is not None:
                 self.job.message = message
+            if frame is not None:
+                self.job.focus = float(frame)
 
     def mark(self, name: str) -> float:
         """Record the first time a milestone is reached (seconds since the job was created)."""

@@ -151,6 +151,48 @@ def _json_response(status: int, message: str, headers: dict | None = None):
     }
 
 
+def _is_navigation(scope) -> bool:
+    """A browser loading a page (not the page's own fetches)."""
+    if scope.get("method", "GET").upper() != "GET":
+        return False
+    headers = {
+        k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope.get("headers", [])
+    }
+    mode = headers.get("sec-fetch-mode")
+    if mode is not None:
+        return mode == "navigate"
+    return "text/html" in headers.get("accept", "")
+
+
+def _html_response(status: int, message: str, headers: dict | None = None):
+    import html
+
+    page = (
+        '<!doctype html><html lang="en"><head><meta charset="utf-8">'
+        '<meta name="referrer" content="no-referrer"><title>linestyle studio</title></head>'
+        '<body style="font: 16px system-ui, sans-serif; max-width: 42em; margin: 3em auto; '
+        'color: #1d1b18"><h1 style="font-size: 20px">linestyle studio</h1>'
+        f'<p role="alert">{html.escape(message)}.</p><p style="color: #55504a">Each start of '
+        "<code>linestyle studio</code> prints a new address ending in <code>?token=…</code>; "
+        "only that address opens the studio.</p></body></html>"
+    ).encode()
+    raw = [
+        (b"content-type", b"text/html; charset=utf-8"),
+        (b"content-length", str(len(page)).encode()),
+        (b"cache-control", b"no-store"),
+        (b"x-content-type-options", b"nosniff"),
+        (b"x-frame-options", b"DENY"),
+        (b"referrer-policy", b"no-referrer"),
+        (b"content-security-policy", b"default-src 'none'; style-src 'unsafe-inline'"),
+    ]
+    for k, v in (headers or {}).items():
+        raw.append((k.lower().encode(), v.encode()))
+    return {"type": "http.response.start", "status": status, "headers": raw}, {
+        "type": "http.response.body",
+        "body": page,
+    }
+
+
 # Sent with every response: no framing (clickjacking), no referrer (the token is in the URL), no
 # MIME sniffing; the page may only load its own scripts and images.
 SECURITY_HEADERS = (
@@ -183,7 +225,10 @@ class SecurityMiddleware:
             return
         refusal = self._check(scope)
         if refusal is not None:
-            start, body = _json_response(*refusal)
+            # A browser opening an address (an old tab's URL after a restart) gets a page that
+            # says what to do; API clients get JSON. Same status either way.
+            respond = _html_response if _is_navigation(scope) else _json_response
+            start, body = respond(*refusal)
             await send(start)
             await send(body)
             return
@@ -278,7 +323,12 @@ class SecurityMiddleware:
             )
             return 401, f"missing token; {hint}", {"www-authenticate": "Bearer"}
         if not all(cfg.token_ok(t) for t in candidates):
-            return 403, "wrong token; use the URL the studio printed at launch", None
+            return (
+                403,
+                "wrong token: the studio was restarted or this is an old link; open the URL the "
+                "studio printed when it started (it ends in ?token=...)",
+                None,
+            )
         if query_token and method in SAFE_METHODS and query_token != cookie_token:
             scope["linestyle.set_cookie"] = (
                 f"{cfg.cookie_name}={cfg.token}; HttpOnly; SameSite=Strict; Path=/"

@@ -39,11 +39,12 @@ import numpy as np
 
 from ..errors import LineStyleError
 from .jobs import JobContext, JobManager
+from .journal import Journal, encode_key, model_id
 from .security import SecurityConfig, StudioHTTPError, decode_image
 
 log = logging.getLogger(__name__)
 
-__all__ = ["FrameState", "KeyRecord", "StudioSession", "BATCHES"]
+__all__ = ["FrameState", "KeyRecord", "StudioSession", "BATCHES", "code_hash"]
 
 # Frames per generator call as a regeneration proceeds: the first frame alone (it is the one the
 # artist looks at), then its neighbours, then full batches.
@@ -54,6 +55,7 @@ NPR_CACHE_FRAMES = 8
 FADED_INK = 0.12  # how dark the other line sets' objects show while drawing for one set
 DEFAULT_LABEL = "sc1-rv1-ar0"
 EXPORT_KINDS = ("png", "gif", "svg")
+TRASH_KEEP = 32  # deleted keyframes kept for undo
 
 
 @dataclass(eq=False)
@@ -83,6 +85,9 @@ class KeyRecord:
     drawing_hash: str | None = None
     drawing_path: str | None = None  # where the sidecar says the drawing is (sidecar keyframes)
     revision: int = 0
+    # Share of the drawing's ink that cannot be reproduced at other frames (the stroke-appearance
+    # stage fills it in; None = not measured).
+    unpaired_ink: float | None = None
 
     def to_dict(self) -> dict:
         return {
@@ -93,8 +98,25 @@ class KeyRecord:
             "revision": self.revision,
             "has_drawing": self.drawing is not None,
             "drawing_hash": self.drawing_hash,
+            "code_hash": code_hash(self.code),
+            "unpaired_ink": self.unpaired_ink,
             "report": _short_report(self.report),
         }
+
+
+def code_hash(code) -> str | None:
+    """sha256 (16 hex) of a style code's float32 bytes: equal codes, equal hashes."""
+    if code is None:
+        return None
+    return hashlib.sha256(np.ascontiguousarray(code, np.float32).tobytes()).hexdigest()[:16]
+
+
+def array_hash(drawing) -> str:
+    return hashlib.sha256(np.ascontiguousarray(drawing, np.float32).tobytes()).hexdigest()
+
+
+def _fingerprint(rec: KeyRecord) -> tuple:
+    return (rec.drawing_hash, code_hash(rec.code))
 
 
 def _short_report(report: dict | None) -> dict | None:
@@ -198,8 +220,23 @@ class StudioSession:
         self._stroke_styles: tuple[str, ...] | None = None
         self._split = _split_generators(model)
         self.jobs = JobManager()
+        # Deleted keyframes, newest last, kept whole so that an undo restores them exactly.
+        self.trash: OrderedDict[float, KeyRecord] = OrderedDict()
+        self.notices: list[str] = []  # one-line messages for the page (restored work, ...)
+        self.journal_error: str | None = None
+        # (line set, frame) -> fingerprint of what the sidecar holds
+        self._saved: dict[tuple[str, float], tuple] = {}
         self._load_sidecar()
-        if warm:
+        self._saved = self._fingerprints()
+        self.journal = Journal(self.output_dir, seq.path)
+        self.model_id = model_id(model)
+        self.restored: dict = {"keyframes": [], "drafts": [], "journal": str(self.journal.folder)}
+        pending = self._restore_journal()
+        self.restored["drafts"] = self.journal.draft_times(self.times)
+        if pending:
+            focus = min(pending)
+            self.jobs.submit("restore", lambda ctx: self._edit_job(ctx, focus), frame=focus)
+        elif warm:
             self.jobs.submit("initial", self._initial_job, frame=self.times[0])
 
     # ------------------------------------------------------------------------------------------
@@ -413,7 +450,9 @@ class StudioSession:
                 ctx.mark("first_frame")
                 lo, hi = span
                 ctx.progress(
-                    lo + (hi - lo) * done / len(todo), message=f"{done}/{len(todo)} frames"
+                    lo + (hi - lo) * done / len(todo),
+                    message=f"{done}/{len(todo)} frames, nearest frame {_fmt(focus)} first",
+                    frame=focus,
                 )
         return done
 
@@ -590,29 +629,60 @@ class StudioSession:
                     404,
                     f"no keyframe at frame {_fmt(t)} to replace; add it with POST /api/keyframes",
                 )
-            digest = hashlib.sha256(np.ascontiguousarray(drawing, np.float32).tobytes()).hexdigest()
             rec = KeyRecord(
                 t,
                 np.asarray(drawing, np.float32),
                 refine=bool(refine),
-                drawing_hash=digest,
+                drawing_hash=array_hash(drawing),
                 revision=(old.revision + 1) if old is not None else 0,
             )
             # Until z0 is known the old code (if any) keeps styling the shot.
             if old is not None:
                 rec.code = old.code
             self.records[t] = rec
+            self.trash.pop(t, None)  # an undo must not bring back an older keyframe over this one
             kind = "replace" if old is not None else "add"
-            return self.jobs.submit(kind, lambda ctx: self._edit_job(ctx, t), frame=t,
-                                    supersede=True)  # fmt: skip
+            job = self.jobs.submit(kind, lambda ctx: self._edit_job(ctx, t), frame=t,
+                                   supersede=True)  # fmt: skip
+        # The drawing is in the keyframe now: the frame's draft is done with.
+        self.journal.drop_draft(t)
+        self._journal()
+        return job
 
     def delete_keyframe(self, t: float):
+        """Delete the keyframe at ``t``; it is kept (drawing, codes, report) so that
+        :meth:`restore_keyframe` can bring it back exactly."""
         with self.lock:
-            if t not in self.records:
+            rec = self.records.pop(t, None)
+            if rec is None:
                 raise StudioHTTPError(404, f"no keyframe at frame {_fmt(t)}; {self._have()}")
-            del self.records[t]
-            return self.jobs.submit("delete", lambda ctx: self._edit_job(ctx, t), frame=t,
-                                    supersede=True)  # fmt: skip
+            self.trash.pop(t, None)
+            self.trash[t] = rec
+            while len(self.trash) > TRASH_KEEP:
+                self.trash.popitem(last=False)
+            job = self.jobs.submit("delete", lambda ctx: self._edit_job(ctx, t), frame=t,
+                                   supersede=True)  # fmt: skip
+        self._journal()
+        return job
+
+    def restore_keyframe(self, t: float):
+        """Undo the deletion of the keyframe at ``t``: the same drawing, codes, stage and report."""
+        with self.lock:
+            if t in self.records:
+                raise StudioHTTPError(
+                    409, f"frame {_fmt(t)} is a keyframe again; delete it before restoring"
+                )
+            rec = self.trash.pop(t, None)
+            if rec is None:
+                raise StudioHTTPError(
+                    404, f"no deleted keyframe at frame {_fmt(t)} to restore (the undo window "
+                    "closed or the studio restarted)",
+                )  # fmt: skip
+            self.records[t] = rec
+            job = self.jobs.submit("restore", lambda ctx: self._edit_job(ctx, t), frame=t,
+                                   supersede=True)  # fmt: skip
+        self._journal()
+        return job
 
     def refine_keyframe(self, t: float):
         with self.lock:
@@ -645,19 +715,22 @@ class StudioSession:
 
         done = {"z0": [], "refined": [], "frames": 0}
         # Phase 1: StyleNet codes, then the frames they change.
-        ctx.progress(0.0, "z0", "StyleNet code")
+        ctx.progress(0.0, "z0", "StyleNet code", frame=focus)
         with self.lock:
             queued = by_distance(r for r in self.records.values() if r.stage == "queued")
         if not queued:
             done["frames"] += self.regenerate(ctx, focus, (0.0, 0.3))
         for rec in queued:
             ctx.check()
+            ctx.progress(ctx.job.progress, "z0", f"StyleNet code of frame {_fmt(rec.time)}",
+                         frame=rec.time)  # fmt: skip
             z0 = self._z0(rec)
             with self.lock:
                 if self.records.get(rec.time) is not rec:
                     continue
                 rec.z0, rec.code, rec.stage = z0, z0, "z0"
                 rec.report = None
+            self._journal()
             done["z0"].append(rec.time)
             done["frames"] += self.regenerate(ctx, rec.time, (0.0, 0.3))
         ctx.mark("z0_done")
@@ -676,8 +749,10 @@ class StudioSession:
                 if self.records.get(rec.time) is not rec:
                     continue
                 rec.code, rec.stage, rec.report = z, "refined", report
+            self._journal()
             done["refined"].append(rec.time)
-            ctx.progress(lo + 0.8 * (hi - lo), "refined", f"refined frame {_fmt(rec.time)}")
+            ctx.progress(lo + 0.8 * (hi - lo), "refined", f"refined frame {_fmt(rec.time)}",
+                         frame=rec.time)  # fmt: skip
             done["frames"] += self.regenerate(ctx, rec.time, (lo + 0.8 * (hi - lo), hi))
         # Anything else that differs (stage-only changes, a delete with nothing to refine).
         done["frames"] += self.regenerate(ctx, focus)
@@ -705,9 +780,10 @@ class StudioSession:
 
         def on_eval():
             frac = min((time.perf_counter() - start) / max(budget, 1e-3), 1.0)
-            ctx.progress(lo + (hi - lo) * frac, "refine", f"L-BFGS on frame {_fmt(rec.time)}")
+            ctx.progress(lo + (hi - lo) * frac, "refine", f"L-BFGS on frame {_fmt(rec.time)}",
+                         frame=rec.time)  # fmt: skip
 
-        ctx.progress(lo, "refine", f"L-BFGS on frame {_fmt(rec.time)}")
+        ctx.progress(lo, "refine", f"L-BFGS on frame {_fmt(rec.time)}", frame=rec.time)
         proxy = _CancellableModel(self.model, ctx, on_eval)
         target = self._set_target(rec.time, rec.drawing)
         z, report = embed(
@@ -730,11 +806,209 @@ class StudioSession:
                 counts[fs.stage] += 1
             version = self.version
         active = [j.to_dict() for j in self.jobs.list(active_only=True)]
-        return {"version": version, "frames": frames, "stages": counts, "jobs": active}
+        return {
+            "version": version,
+            "frames": frames,
+            "stages": counts,
+            "jobs": active,
+            "unsaved": self.unsaved(),
+            "journal_error": self.journal_error,
+        }
 
     def keyframe_list(self) -> list[dict]:
         with self.lock:
-            return [self.records[t].to_dict() for t in sorted(self.records)]
+            out = []
+            for t in sorted(self.records):
+                rec = self.records[t]
+                d = rec.to_dict()
+                d["saved"] = self._saved.get((self.active_set, t)) == _fingerprint(rec)
+                out.append(d)
+            return out
+
+    # ------------------------------------------------------------------------------------------
+    # unsaved changes and the journal
+    # ------------------------------------------------------------------------------------------
+    def _all_records(self) -> list[tuple[str, KeyRecord]]:
+        """(line set, record) of every line set's keyframes (the active set's are self.records)."""
+        with self.lock:
+            by_set = {**self._set_records, self.active_set: self.records}
+            return [(k, r[t]) for k, r in sorted(by_set.items()) for t in sorted(r)]
+
+    def _fingerprints(self) -> dict[tuple[str, float], tuple]:
+        return {(k, r.time): _fingerprint(r) for k, r in self._all_records() if r.code is not None}
+
+    def unsaved(self) -> dict:
+        """What *Save to shot* would change: keyframes new or changed since the sidecar was read
+        or written, and keyframes the sidecar holds that were deleted here (frames of every line
+        set)."""
+        with self.lock:
+            now = {(k, r.time): _fingerprint(r) for k, r in self._all_records()}
+            changed = [key for key, fp in now.items() if self._saved.get(key) != fp]
+            deleted = [key for key in self._saved if key not in now]
+        return {"count": len(changed) + len(deleted), "changed": sorted(t for _, t in changed),
+                "deleted": sorted(t for _, t in deleted)}  # fmt: skip
+
+    def _journal_state(self) -> tuple[dict, dict]:
+        with self.lock:
+            drawings, keys = {}, []
+            for line_set, rec in self._all_records():
+                name = None
+                if rec.drawing is not None:
+                    digest = array_hash(rec.drawing)
+                    drawings[digest] = rec.drawing
+                    name = f"drawing-{digest[:16]}.npy"
+                keys.append({**encode_key(rec, name), "line_set": line_set})
+            unsaved = self.unsaved()["count"]
+        state = {
+            "shot": str(Path(str(self.seq.path)).resolve()),
+            "model": self.model_id,
+            "model_path": str(self.model.path),
+            "size": list(self.size),
+            "z_dim": self.model.z_dim,
+            "unsaved": unsaved,
+            "written": time.time(),
+            "keyframes": keys,
+        }
+        return state, drawings
+
+    def _journal(self) -> None:
+        """Write the keyframes to the journal now (never raises: a journal that cannot be written
+        is reported on the page and in the log, and the edit goes on)."""
+        try:
+            state, drawings = self._journal_state()
+            self.journal.write(state, drawings)
+            self.journal_error = None
+        except Exception as exc:  # noqa: BLE001 - OutputError, OSError, a full disk...
+            self.journal_error = (
+                f"the keyframe journal {self.journal.folder} cannot be written: {exc}"
+            )
+            log.error("%s", self.journal_error)
+
+    def _restore_journal(self) -> list[float]:
+        """Start from the journal when it holds unsaved work for this shot; returns the frames
+        whose keyframes still need embedding or refinement."""
+        state = self.journal.load()
+        if state is None or not state.get("unsaved"):
+            return []
+        shot = str(Path(str(self.seq.path)).resolve())
+        if state.get("shot") != shot:
+            log.warning("%s is the journal of %s, not %s; ignored", self.journal.folder,
+                        state.get("shot"), shot)  # fmt: skip
+            return []
+        same_model = state.get("model") == self.model_id and state.get("z_dim") == self.model.z_dim
+        sets: dict[str, dict[float, KeyRecord]] = {"": {}}  # line set -> frame -> record
+        for key in state.get("keyframes", []):
+            try:
+                t = self.frame_time(key["frame"])
+            except (StudioHTTPError, KeyError, TypeError):
+                log.warning("journal keyframe at %s is not a frame of the shot; skipped",
+                            key.get("frame"))  # fmt: skip
+                continue
+            drawing = key.get("drawing")
+            if drawing is not None and tuple(drawing.shape) != (self.size[1], self.size[0]):
+                drawing = None
+            code, z0 = key.get("code"), key.get("z0")
+            rec = KeyRecord(
+                t,
+                drawing,
+                stage=key.get("stage", "queued"),
+                code=code,
+                z0=z0,
+                refine=bool(key.get("refine", True)),
+                report=key.get("report"),
+                source=key.get("source", "upload"),
+                drawing_hash=key.get("drawing_hash"),
+                drawing_path=key.get("drawing_path"),
+                revision=int(key.get("revision", 0)),
+                unpaired_ink=key.get("unpaired_ink"),
+            )
+            if not same_model or code is None or code.shape != (self.model.z_dim,):
+                if drawing is None:
+                    log.warning("journal keyframe %s: no drawing to embed again; skipped",
+                                _fmt(t))  # fmt: skip
+                    continue
+                rec.code = rec.z0 = rec.report = None
+                rec.stage, rec.refine = "queued", True
+            sets.setdefault(str(key.get("line_set") or ""), {})[t] = rec
+        with self.lock:  # the session starts on the default line set
+            self.records = records = sets.pop("")
+            self._set_records = sets
+            self.active_set = ""
+        frames = sorted(records)
+        self.restored["keyframes"] = frames
+        what = ", ".join(_fmt(t) for t in frames) or "none"
+        note = (
+            f"restored {len(frames)} keyframe(s) from the journal (frames {what}) with changes "
+            "not saved to the shot: Save to shot keeps them"
+        )
+        if not same_model:
+            note += "; the model changed, so they are embedded again from their drawings"
+        self.notices.append(note)
+        log.info("%s: %s", self.journal.folder, note)
+        return [t for t, r in records.items()
+                if r.stage == "queued" or (r.stage == "z0" and r.refine and r.drawing is not None)]  # fmt: skip
+
+    # ------------------------------------------------------------------------------------------
+    # drafts: the sheet of a frame that is not a keyframe yet
+    # ------------------------------------------------------------------------------------------
+    def put_draft(self, t: float, data: bytes) -> None:
+        decode_image(data, self.security)  # a PNG within the limits, or 400 / 413
+        self.journal.put_draft(t, data)
+
+    def draft(self, t: float) -> bytes:
+        data = self.journal.draft(t)
+        if data is None:
+            raise StudioHTTPError(404, f"no draft at frame {_fmt(t)}")
+        return data
+
+    def drop_draft(self, t: float) -> bool:
+        return self.journal.drop_draft(t)
+
+    def draft_times(self) -> list[float]:
+        return self.journal.draft_times(self.times)
+
+    # ------------------------------------------------------------------------------------------
+    # what the model did with a keyframe drawing
+    # ------------------------------------------------------------------------------------------
+    def compare(self, t: float) -> tuple[dict, np.ndarray]:
+        """The keyframe's drawing against the frame generated at ``t`` now: the embedding's loss,
+        the share of the artist's ink that the generated frame does not reproduce (farther than
+        ``radius`` pixels from any generated ink) and the share of generated ink the artist did not
+        draw; also the (H, W) bool mask of the dropped ink."""
+        from scipy import ndimage
+
+        with self.lock:
+            rec = self.records.get(t)
+        if rec is None:
+            raise StudioHTTPError(404, f"no keyframe at frame {_fmt(t)}; {self._have()}")
+        if rec.drawing is None:
+            raise StudioHTTPError(404, f"the keyframe at frame {_fmt(t)} has no drawing")
+        generated, version, stage = self.drawing(t)
+        radius = max(1, int(round(max(self.size) / 128)))
+        ball = ndimage.generate_binary_structure(2, 1)
+        mine = rec.drawing > 0.5
+        theirs = np.asarray(generated) > 0.5
+        near_theirs = ndimage.binary_dilation(theirs, ball, iterations=radius)
+        near_mine = ndimage.binary_dilation(mine, ball, iterations=radius)
+        dropped = mine & ~near_theirs
+        n_mine, n_theirs = int(mine.sum()), int(theirs.sum())
+        report = rec.report or {}
+        info = {
+            "frame": t,
+            "stage": rec.stage,
+            "frame_stage": stage,
+            "version": version,
+            "loss": report.get("final_loss"),
+            "z0_loss": report.get("z0_loss"),
+            "method": report.get("method"),
+            "radius": radius,
+            "ink": n_mine,
+            "generated_ink": n_theirs,
+            "dropped_ink": float(dropped.sum() / n_mine) if n_mine else 0.0,
+            "added_ink": float((theirs & ~near_mine).sum() / n_theirs) if n_theirs else 0.0,
+            "unpaired_ink": rec.unpaired_ink,
+        }
+        return info, dropped
 
     def stroke_styles(self) -> tuple[str, ...]:
         if self._stroke_styles is None:
@@ -814,11 +1088,15 @@ class StudioSession:
             with self.lock:  # every line set's keyframes (the active set's are in self.records)
                 by_set = {**self._set_records, self.active_set: self.records}
                 records = [(k, r[t]) for k, r in by_set.items() for t in sorted(r)]
+                saved = {(k, r.time): _fingerprint(r) for k, r in records if r.code is not None}
+                # codes, stages and reports as of now (a refinement may finish while this writes)
+                snap = {(k, r.time): (r.code, r.stage, r.report) for k, r in records}
             for line_set, rec in records:
-                if rec.code is None:
+                if (line_set, rec.time) not in saved:
                     skipped.append(rec.time)
                     continue
-                if rec.stage != "refined":
+                code, stage, report = snap[(line_set, rec.time)]
+                if stage != "refined":
                     unrefined.append(rec.time)
                 path, digest = rec.drawing_path, rec.drawing_hash
                 if rec.source == "upload" and rec.drawing is not None:
@@ -828,10 +1106,10 @@ class StudioSession:
                     path, digest = str(out.resolve()), file_sha256(out)
                 keys.add(
                     rec.time,
-                    rec.code,
+                    code,
                     path,
                     digest,
-                    rec.report,
+                    report,
                     line_set=line_set,
                     model_fingerprint=self._fingerprint(),
                 )
@@ -843,11 +1121,15 @@ class StudioSession:
                 camera=getattr(self.seq, "camera_path", None) or None,
                 z_dim=self.model.z_dim,
             )
+        with self.lock:
+            self._saved = saved
+        self._journal()
         return {
             "sidecar": str(sidecar),
             "keyframes": keys.times,
             "skipped": skipped,
             "unrefined": unrefined,
+            "unsaved": self.unsaved(),
         }
 
     # ------------------------------------------------------------------------------------------
