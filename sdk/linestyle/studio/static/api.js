@@ -20,7 +20,7 @@ export function frameText(t) {
   return Number.isInteger(t) ? String(t) : String(Number(t));
 }
 
-async function request(method, path, { json, form, signal, accept } = {}) {
+async function request(method, path, { json, form, png, signal, accept } = {}) {
   const headers = { [TOKEN_HEADER]: token };
   let body;
   if (json !== undefined) {
@@ -28,6 +28,9 @@ async function request(method, path, { json, form, signal, accept } = {}) {
     body = JSON.stringify(json);
   } else if (form !== undefined) {
     body = form; // the browser sets the multipart boundary
+  } else if (png !== undefined) {
+    headers["Content-Type"] = "image/png";
+    body = png;
   }
   if (accept) headers.Accept = accept;
   const res = await fetch(path, {
@@ -93,8 +96,10 @@ export const api = {
     getImage(`api/frame/${frameText(t)}/maps/${encodeURIComponent(channel)}.png`),
   npr: (t, label) =>
     getImage(`api/frame/${frameText(t)}/npr.png?label=${encodeURIComponent(label)}`),
-  drawing: async (t) => {
-    const { bitmap, headers } = await getImage(`api/frame/${frameText(t)}/drawing.png`);
+  /** The generated drawing of frame t (redrawn in a stroke style when `strokeStyle` is given). */
+  drawing: async (t, strokeStyle) => {
+    const q = strokeStyle ? `?stroke_style=${encodeURIComponent(strokeStyle)}` : "";
+    const { bitmap, headers } = await getImage(`api/frame/${frameText(t)}/drawing.png${q}`);
     return {
       bitmap,
       version: Number(headers.get("x-linestyle-version") || 0),
@@ -110,6 +115,15 @@ export const api = {
     (await request("PUT", `api/keyframes/${frameText(t)}`, { form: drawingForm(blob) })).json(),
   deleteKeyframe: async (t) =>
     (await request("DELETE", `api/keyframes/${frameText(t)}`)).json(),
+  restoreKeyframe: (t) => sendJSON("POST", `api/keyframes/${frameText(t)}/restore`, {}),
+  compare: (t) => getJSON(`api/keyframes/${frameText(t)}/compare`),
+  dropped: (t) => getImage(`api/keyframes/${frameText(t)}/dropped.png`),
+
+  drafts: () => getJSON("api/drafts"),
+  draft: (t) => getImage(`api/drafts/${frameText(t)}`),
+  putDraft: async (t, blob) =>
+    (await request("PUT", `api/drafts/${frameText(t)}`, { png: blob })).json(),
+  deleteDraft: async (t) => (await request("DELETE", `api/drafts/${frameText(t)}`)).json(),
 
   job: (id) => getJSON(`api/jobs/${encodeURIComponent(id)}`),
   cancelJob: (id) => sendJSON("POST", `api/jobs/${encodeURIComponent(id)}/cancel`, {}),
@@ -118,6 +132,12 @@ export const api = {
     const disposition = res.headers.get("content-disposition") || "";
     const m = /filename="([^"]+)"/.exec(disposition);
     return { blob: await res.blob(), name: m ? m[1] : `file-${n}` };
+  },
+  jobArchive: async (id) => {
+    const res = await request("GET", `api/jobs/${encodeURIComponent(id)}/archive.zip`);
+    const disposition = res.headers.get("content-disposition") || "";
+    const m = /filename="([^"]+)"/.exec(disposition);
+    return { blob: await res.blob(), name: m ? m[1] : "export.zip" };
   },
 
   exportShot: (kind, strokeStyle) =>

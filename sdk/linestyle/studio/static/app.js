@@ -8,6 +8,10 @@ import { Timeline } from "./timeline.js";
 const $ = (id) => document.getElementById(id);
 const POLL_WAIT = 10; // seconds a frame-status long poll may wait on the server
 const PREFETCH = 2; // drawings fetched at once in the background
+const GIVE_UP_MS = 30000; // no answer from the server for this long: say so and stop trying
+const UNDO_MS = 20000; // how long "keyframe deleted · Undo" stays
+const DRAFT_DELAY_MS = 300; // a draft is sent to the server this long after the last change
+const STYLED_KEEP = 96; // stroke-style previews kept in memory
 
 const state = {
   shot: null,
@@ -29,6 +33,17 @@ const state = {
   busyKeys: new Set(),
   keyJobs: new Map(), // keyframe time -> its running embedding job (progress in the panel)
   lineSet: null, // the line set drawn for (shots with line sets only)
+  unsaved: { count: 0, changed: [], deleted: [] }, // what Save to shot would change
+  serverDrafts: new Set(), // frames whose draft the server keeps (survives reload and restart)
+  draftTimers: new Map(), // frame -> pending draft upload
+  pendingDrafts: new Set(), // frames whose latest sheet is not on the server yet
+  lost: null, // null | "restarted" | "stopped": the server is gone, polling stopped
+  styled: new Map(), // `${t}@${version}:${style}` -> ImageBitmap (stroke-style previews)
+  styledInflight: new Set(),
+  exports: [], // export jobs, newest first
+  undo: null, // { frame, timer }: the last delete, while it can be undone
+  compareKey: null,
+  journalError: null,
 };
 
 let timeline;
@@ -97,16 +112,52 @@ function fresh(t) {
   return have && (!known || have.version >= known.version);
 }
 
+function strokeStyle() {
+  return $("stroke-style").value || "";
+}
+
 function showGenerated(t) {
   const d = state.drawings.get(t);
-  if (d && generated.key !== `${t}@${d.version}`) {
-    generated.show(d.bitmap, `${t}@${d.version}`);
-    generated.time = t;
-    generated.version = d.version;
-    generated.stage = d.stage;
-    noteShown(t, d.version);
+  if (d) {
+    let bitmap = d.bitmap;
+    let key = `${t}@${d.version}`;
+    const style = strokeStyle();
+    if (style) {
+      const styled = state.styled.get(`${key}:${style}`);
+      if (styled) {
+        bitmap = styled;
+        key = `${key}:${style}`;
+      } else if (!timeline.playing) {
+        fetchStyled(t, style);
+      }
+    }
+    if (generated.key !== key) {
+      generated.show(bitmap, key);
+      generated.time = t;
+      generated.version = d.version;
+      generated.stage = d.stage;
+      noteShown(t, d.version);
+    }
   }
   updateBadge();
+  if ($("compare-toggle").checked) refreshCompare();
+}
+
+/** The current frame redrawn in a stroke style (the picker's preview on the canvas). */
+async function fetchStyled(t, style) {
+  const want = `${t}:${style}`;
+  if (state.styledInflight.has(want) || state.lost) return;
+  state.styledInflight.add(want);
+  try {
+    const d = await api.drawing(t, style);
+    state.styled.set(`${t}@${d.version}:${style}`, d.bitmap);
+    while (state.styled.size > STYLED_KEEP) state.styled.delete(state.styled.keys().next().value);
+    if (currentTime() === t && strokeStyle() === style) showGenerated(t);
+  } catch (err) {
+    failed(err, `stroke style ${style} at frame ${fmtFrame(t)}`);
+  } finally {
+    state.styledInflight.delete(want);
+  }
 }
 
 async function refreshGenerated(t) {
@@ -197,12 +248,59 @@ function stashSheet() {
 
 function loadSheet(t) {
   if (state.sheetTime === t) return;
+  if (state.draftTimers.has(state.sheetTime)) syncDraft(state.sheetTime); // before it is stashed
   stashSheet();
   const draft = state.drafts.get(t);
   sheet.reset(draft || null);
   state.sheetTime = t;
   state.sheetDirty = false;
+  if (!draft && state.serverDrafts.has(t)) loadServerDraft(t);
   updateEditing();
+}
+
+/** A draft the server kept (from before a reload or a restart) back on the sheet. */
+async function loadServerDraft(t) {
+  try {
+    const { bitmap } = await api.draft(t);
+    if (state.sheetTime === t && sheet.isEmpty() && !sheet.canUndo) {
+      sheet.restoreDraft(bitmap);
+      message(`frame ${fmtFrame(t)}: your draft is back on the sheet`);
+    }
+  } catch (err) {
+    if (err instanceof ApiError && err.status === 404) state.serverDrafts.delete(t);
+    else failed(err, `draft at frame ${fmtFrame(t)}`);
+  }
+}
+
+function scheduleDraft(t) {
+  clearTimeout(state.draftTimers.get(t));
+  state.pendingDrafts.add(t);
+  state.draftTimers.set(
+    t,
+    setTimeout(() => syncDraft(t), DRAFT_DELAY_MS),
+  );
+}
+
+/** Send the sheet of frame t (the current sheet) to the server, or drop the draft if empty. */
+async function syncDraft(t) {
+  clearTimeout(state.draftTimers.get(t));
+  state.draftTimers.delete(t);
+  if (state.sheetTime !== t) return;
+  const empty = sheet.isEmpty();
+  const blob = empty ? null : await sheet.toDraftBlob(); // the canvas is copied at the call
+  try {
+    if (empty) {
+      if (state.serverDrafts.has(t)) await api.deleteDraft(t);
+      state.serverDrafts.delete(t);
+    } else {
+      await api.putDraft(t, blob);
+      state.serverDrafts.add(t);
+    }
+    if (!state.draftTimers.has(t)) state.pendingDrafts.delete(t);
+  } catch (err) {
+    failed(err, `keeping the draft of frame ${fmtFrame(t)}`);
+  }
+  timeline.setDrafts(state.serverDrafts);
 }
 
 function sheetHasInk() {
@@ -225,7 +323,10 @@ function updateBadge() {
   const parts = [];
   const d = state.drawings.get(t);
   if (key) parts.push(`keyframe ${fmtFrame(t)} · ${key.stage === "queued" ? "embedding" : key.stage}`);
-  else if (d && d.stage) parts.push(d.stage === "z0" ? "z0 preview" : d.stage);
+  else if (!state.keyframes.length) parts.push(`preset ${state.shot.default_preset || ""}`.trim());
+  else if (d && d.stage) parts.push(d.stage === "z0" ? "in-between · z0 preview" : "in-between · refined");
+  const style = strokeStyle();
+  if (style) parts.push(generated.key && generated.key.endsWith(`:${style}`) ? `${style} strokes (preview)` : `${style} strokes…`);
   if (sheetHasInkCached && state.sheetTime === t) parts.push("my drawing");
   badge.textContent = parts.join(" · ");
   badge.classList.toggle("key", Boolean(key));
@@ -237,14 +338,29 @@ function keyAt(t) {
 }
 
 async function refreshKeyframes() {
+  if (state.lost) return;
   try {
-    const { keyframes } = await api.keyframes();
+    const { keyframes, unsaved } = await api.keyframes();
     state.keyframes = keyframes;
+    if (unsaved) setUnsaved(unsaved);
   } catch (err) {
     failed(err, "keyframes");
     return;
   }
   renderKeyframes();
+}
+
+function setUnsaved(u) {
+  state.unsaved = u;
+  const el = $("unsaved");
+  el.hidden = !u.count;
+  el.textContent = u.count ? `${u.count} unsaved change${u.count === 1 ? "" : "s"}` : "";
+  el.title = u.count
+    ? `not in the shot yet — keyframes ${[...u.changed, ...u.deleted.map((t) => `${t} (deleted)`)]
+        .map(String)
+        .join(", ")}; they are kept in the output folder's journal until you save`
+    : "";
+  $("save").classList.toggle("unsaved", Boolean(u.count));
 }
 
 function renderKeyframes() {
@@ -263,6 +379,13 @@ function renderKeyframes() {
     const stage = document.createElement("span");
     stage.className = `stage ${k.stage}`;
     stage.textContent = keyStageText(k);
+    if (k.saved === false) {
+      const tag = document.createElement("span");
+      tag.className = "tag-unsaved";
+      tag.textContent = "unsaved";
+      tag.title = "not in the shot's sidecar yet: Save to shot";
+      stage.append(" ", tag);
+    }
     const edit = document.createElement("button");
     edit.textContent = Math.abs(k.frame - here) < 1e-6 && sheetHasInkCached ? "Replace" : "Edit";
     edit.className = "key-edit";
@@ -317,7 +440,15 @@ async function submitKeyframe(t = currentTime()) {
     return;
   }
   if (!sheetHasInk()) {
-    // Nothing drawn: pin the frame as it looks now (its generated drawing).
+    // Nothing drawn: offer to pin the frame as it looks now (its generated drawing).
+    const ok = await ask(
+      `The sheet at frame ${fmtFrame(t)} is empty. Make a keyframe from this frame's generated drawing?`,
+      "Use the generated drawing",
+    );
+    if (!ok) {
+      message(`frame ${fmtFrame(t)}: no keyframe added (draw on the sheet, then press K)`);
+      return;
+    }
     await startFromFrame();
     if (!sheetHasInk()) {
       message(`frame ${fmtFrame(t)}: draw something first`, true);
@@ -336,8 +467,14 @@ async function submitKeyframe(t = currentTime()) {
     $("t-z0").textContent = "…";
     $("t-refined").textContent = "…";
     message(`frame ${fmtFrame(t)}: keyframe ${replace ? "replaced" : "added"}; embedding…`);
-    // The drawing now lives in the keyframe: clear the sheet to watch the shot update.
+    // The drawing now lives in the keyframe: clear the sheet to watch the shot update (the server
+    // dropped the frame's draft when it took the keyframe).
     state.drafts.delete(t);
+    clearTimeout(state.draftTimers.get(t));
+    state.draftTimers.delete(t);
+    state.pendingDrafts.delete(t);
+    state.serverDrafts.delete(t);
+    timeline.setDrafts(state.serverDrafts);
     sheet.reset(null);
     state.sheetDirty = false;
     sheetHasInkCached = false;
@@ -362,12 +499,55 @@ async function deleteKeyframe(t) {
       first: null,
       job: res.job,
     };
-    message(`frame ${fmtFrame(t)}: keyframe deleted`);
+    message(`frame ${fmtFrame(t)}: keyframe deleted (Undo brings it back)`);
+    offerUndo(t);
     await refreshKeyframes();
     watchJob(res.job.id);
   } catch (err) {
     failed(err, `delete keyframe ${fmtFrame(t)}`);
   }
+}
+
+function offerUndo(t) {
+  if (state.undo) clearTimeout(state.undo.timer);
+  state.undo = { frame: t, timer: setTimeout(closeUndo, UNDO_MS) };
+  $("toast-text").textContent = `Keyframe ${fmtFrame(t)} deleted.`;
+  $("toast").hidden = false;
+}
+
+function closeUndo() {
+  if (state.undo) clearTimeout(state.undo.timer);
+  state.undo = null;
+  $("toast").hidden = true;
+}
+
+async function undoDelete() {
+  const u = state.undo;
+  if (!u) return false;
+  closeUndo();
+  try {
+    const res = await api.restoreKeyframe(u.frame);
+    message(`frame ${fmtFrame(u.frame)}: keyframe restored`);
+    await refreshKeyframes();
+    watchJob(res.job.id);
+  } catch (err) {
+    failed(err, `undo the delete at frame ${fmtFrame(u.frame)}`);
+  }
+  return true;
+}
+
+/** A modal question with two answers; resolves true for the first. */
+function ask(text, yes = "OK", no = "Cancel") {
+  const dlg = $("confirm");
+  $("confirm-text").textContent = text;
+  $("confirm-yes").textContent = yes;
+  $("confirm-no").textContent = no;
+  dlg.returnValue = "";
+  return new Promise((resolve) => {
+    dlg.addEventListener("close", () => resolve(dlg.returnValue === "yes"), { once: true });
+    dlg.showModal();
+    $("confirm-yes").focus();
+  });
 }
 
 /** The first regenerated frame on screen after an edit: the edit-to-preview time. */
@@ -418,17 +598,25 @@ async function watchJob(id, { onDone } = {}) {
 
 function showJob(job) {
   $("job-bar").style.width = `${Math.round(job.progress * 100)}%`;
-  if (["add", "replace", "refine"].includes(job.kind) && job.frame !== null) {
-    if (["done", "cancelled", "failed"].includes(job.state)) state.keyJobs.delete(job.frame);
-    else state.keyJobs.set(job.frame, job);
-    const k = keyAt(job.frame);
-    const li = [...$("key-list").children].find((el) => Number(el.dataset.frame) === job.frame);
-    if (k && li) li.querySelector(".stage").textContent = keyStageText(k);
+  const has = (v) => v !== null && v !== undefined;
+  const focus = has(job.focus) ? job.focus : job.frame;
+  const finished = ["done", "cancelled", "failed"].includes(job.state);
+  if (["add", "replace", "refine", "restore"].includes(job.kind)) {
+    // The progress belongs to the keyframe being worked on, which need not be the edited one.
+    for (const [t, j] of state.keyJobs) if (j.id === job.id && (finished || t !== focus)) state.keyJobs.delete(t);
+    if (!finished && has(focus) && keyAt(focus)) state.keyJobs.set(focus, job);
+    for (const li of $("key-list").children) {
+      const k = keyAt(Number(li.dataset.frame));
+      if (k) li.querySelector(".stage").firstChild.textContent = keyStageText(k);
+    }
   }
-  const what = job.frame !== null && job.frame !== undefined ? ` frame ${fmtFrame(job.frame)}` : "";
+  const where = has(focus) ? `frame ${fmtFrame(focus)}: ` : "";
+  const why = has(job.frame) && has(focus) && job.frame !== focus
+    ? ` (${job.kind} of frame ${fmtFrame(job.frame)})`
+    : has(job.frame) ? ` (${job.kind})` : ` (${job.kind})`;
   $("job-text").textContent =
-    `${job.kind}${what}: ${job.state === "running" ? job.phase : job.state}` +
-    (job.message ? ` — ${job.message}` : "");
+    `${where}${job.state === "running" ? job.phase : job.state}` +
+    (job.message ? ` — ${job.message}` : "") + why;
   const e = state.edit;
   if (e && e.jobId === job.id) {
     const tm = job.timings || {};
@@ -451,12 +639,24 @@ function applyStatus(s) {
     }
   }
   state.version = Math.max(state.version, s.version);
+  if (s.unsaved) {
+    const before = state.unsaved.count;
+    setUnsaved(s.unsaved);
+    if (before !== s.unsaved.count) refreshKeyframes();
+  }
+  if (s.journal_error && s.journal_error !== state.journalError) message(s.journal_error, true);
+  state.journalError = s.journal_error || null;
+  // Without keyframes every frame is drawn with the bundle's preset: not "refined" work.
+  const preset = !state.keyframes.length;
   const quality = new Map();
-  for (const [t, k] of state.known) quality.set(t, k.stage === "pending" ? "none" : k.stage);
+  for (const [t, k] of state.known) {
+    quality.set(t, k.stage === "pending" ? "none" : preset ? "preset" : k.stage);
+  }
   timeline.setQuality(quality);
   const c = s.stages || {};
-  $("frame-stages").textContent =
-    `frames: ${c.refined || 0} refined · ${c.z0 || 0} z0 · ${c.pending || 0} pending`;
+  $("frame-stages").textContent = preset
+    ? `frames: ${c.refined || 0} drawn with the preset ${state.shot.default_preset || ""} · ${c.pending || 0} pending`
+    : `frames: ${c.refined || 0} refined · ${c.z0 || 0} z0 · ${c.pending || 0} pending`;
   if (s.frames.some((f) => f.frame === currentTime())) refreshGenerated(currentTime());
   for (const job of s.jobs || []) {
     if (job.kind !== "export" && !watched.has(job.id)) watchJob(job.id);
@@ -470,20 +670,54 @@ function applyStatus(s) {
 
 async function pollFrames() {
   let failures = 0;
-  for (;;) {
+  let since = 0;
+  while (!state.lost) {
     try {
       const s = await api.frameStatus(state.version, POLL_WAIT);
       applyStatus(s);
       failures = 0;
     } catch (err) {
+      if (err instanceof ApiError && (err.status === 401 || err.status === 403)) {
+        // A server answers but refuses this page's token: it is a new server (a restart).
+        lostServer("restarted");
+        return;
+      }
       failures += 1;
-      if (failures === 1) failed(err, "frame updates");
-      status("lost the studio server; retrying…", true);
-      await new Promise((r) => setTimeout(r, Math.min(5000, 500 * failures)));
+      if (failures === 1) since = performance.now();
+      if (performance.now() - since > GIVE_UP_MS) {
+        lostServer("stopped");
+        return;
+      }
+      status(`the studio server does not answer; trying again (${failures})…`, true);
+      await new Promise((r) => setTimeout(r, Math.min(2000, 250 * failures)));
       continue;
     }
     if (failures === 0) status(readyText());
   }
+}
+
+/** The server is gone: one line saying what to do, and no more requests (no endless retry). */
+function lostServer(why) {
+  state.lost = why;
+  timeline.pause();
+  const shot = state.shot ? state.shot.shot : "SHOT";
+  const text =
+    why === "restarted"
+      ? "The studio server was restarted: open the address it printed (it ends in ?token=…); this page's link no longer works. Your keyframes and drafts were kept."
+      : `The studio server stopped: run linestyle studio ${shot} again and open the address it prints.`;
+  $("banner-text").textContent = text;
+  $("banner-retry").hidden = why !== "stopped";
+  $("banner").hidden = false;
+  status(why === "restarted" ? "server restarted" : "server stopped", true);
+  window.studio.lost = why;
+}
+
+function reconnect() {
+  state.lost = null;
+  $("banner").hidden = true;
+  window.studio.lost = null;
+  status("reconnecting…");
+  pollFrames();
 }
 
 function readyText() {
@@ -512,6 +746,7 @@ async function startFromFrame() {
   const t = currentTime();
   try {
     const d = fresh(t) ? state.drawings.get(t) : await fetchDrawing(t);
+    // (the drawing as generated: a stroke-style preview is not what the model makes)
     loadSheet(t);
     sheet.loadInk(d.bitmap);
   } catch (err) {
@@ -525,26 +760,17 @@ async function exportShot(kind) {
   try {
     const res = await api.exportShot(kind, style);
     message(`export ${kind}${style ? ` (${style})` : ""} started`);
+    state.exports.unshift(res.job);
+    renderExports();
     watchJob(res.job.id, {
       onDone: async (job) => {
+        const i = state.exports.findIndex((j) => j.id === job.id);
+        if (i >= 0) state.exports[i] = job;
+        renderExports();
         if (job.state !== "done") return;
         const r = job.result || {};
         const files = r.files || [];
-        message(`export ${kind}: ${files.length} file(s) in ${r.folder}`);
-        if (files.length === 1) {
-          try {
-            const { blob, name } = await api.jobFile(job.id, 0);
-            const a = document.createElement("a");
-            a.href = URL.createObjectURL(blob);
-            a.download = name;
-            document.body.append(a);
-            a.click();
-            a.remove();
-            setTimeout(() => URL.revokeObjectURL(a.href), 10000);
-          } catch (err) {
-            failed(err, `download ${kind}`);
-          }
-        }
+        message(`export ${kind}: ${files.length} file(s) in ${r.folder} — Download in Exports`);
         window.studio.lastExport = job;
       },
     });
@@ -553,9 +779,55 @@ async function exportShot(kind) {
   }
 }
 
+function renderExports() {
+  const list = $("export-list");
+  list.replaceChildren();
+  for (const job of state.exports.slice(0, 8)) {
+    const li = document.createElement("li");
+    const r = job.result || {};
+    const files = r.files || [];
+    const label = document.createElement("span");
+    const kind = (r.kind || (job.message && job.message.split(" ")[0]) || "export").toUpperCase();
+    label.textContent =
+      job.state === "done"
+        ? `${kind}${r.stroke_style ? ` · ${r.stroke_style}` : ""} · ${files.length} file${files.length === 1 ? "" : "s"}`
+        : `${job.kind} · ${job.state}`;
+    li.append(label);
+    if (job.state === "done" && files.length) {
+      const btn = document.createElement("button");
+      btn.className = "download";
+      btn.textContent = files.length === 1 ? "Download" : "Download .zip";
+      btn.title = files.length === 1 ? files[0] : `${files.length} files in one ZIP`;
+      btn.addEventListener("click", () => download(job));
+      li.append(btn);
+    }
+    list.append(li);
+  }
+  $("export-empty").hidden = state.exports.length > 0;
+}
+
+async function download(job) {
+  const files = (job.result || {}).files || [];
+  try {
+    const { blob, name } = files.length === 1 ? await api.jobFile(job.id, 0) : await api.jobArchive(job.id);
+    const a = document.createElement("a");
+    a.href = URL.createObjectURL(blob);
+    a.download = name;
+    document.body.append(a);
+    a.click();
+    a.remove();
+    setTimeout(() => URL.revokeObjectURL(a.href), 10000);
+    window.studio.lastDownload = { name, size: blob.size };
+  } catch (err) {
+    failed(err, "download");
+  }
+}
+
 async function save() {
   try {
     const r = await api.save();
+    if (r.unsaved) setUnsaved(r.unsaved);
+    refreshKeyframes();
     let text = `saved ${r.keyframes.length} keyframe(s) to ${r.sidecar}`;
     if (r.unrefined && r.unrefined.length) {
       text += ` (not refined yet: ${r.unrefined.map(fmtFrame).join(", ")})`;
@@ -567,6 +839,75 @@ async function save() {
   }
 }
 
+// -- compare: the artist's drawing beside what the model generated -------------------------------
+function pct(v) {
+  return `${Math.round(v * 100)} %`;
+}
+
+function paint(canvas, bitmap, white = true) {
+  canvas.width = state.width;
+  canvas.height = state.height;
+  const c = canvas.getContext("2d");
+  c.clearRect(0, 0, canvas.width, canvas.height);
+  if (white) {
+    c.fillStyle = "#fff";
+    c.fillRect(0, 0, canvas.width, canvas.height);
+  }
+  if (bitmap) c.drawImage(bitmap, 0, 0, canvas.width, canvas.height);
+}
+
+async function refreshCompare() {
+  const on = $("compare-toggle").checked;
+  $("compare").hidden = !on;
+  $("stack").hidden = on;
+  if (!on) {
+    state.compareKey = null;
+    return;
+  }
+  const t = currentTime();
+  const k = keyAt(t);
+  const info = $("cmp-info");
+  if (!k || !k.has_drawing) {
+    state.compareKey = null;
+    for (const id of ["cmp-mine", "cmp-dropped", "cmp-generated"]) paint($(id), null, id !== "cmp-dropped");
+    info.textContent = `Frame ${fmtFrame(t)} is not a keyframe: go to one (Shift+← / Shift+→) to compare.`;
+    window.studio.compared = null;
+    return;
+  }
+  const d = state.drawings.get(t);
+  const key = `${t}@${d ? d.version : 0}@${k.revision}@${k.stage}@${k.code_hash}`;
+  if (state.compareKey === key) return;
+  state.compareKey = key;
+  try {
+    const [mine, gen, cmp, dropped] = await Promise.all([
+      api.keyDrawing(t),
+      fresh(t) ? Promise.resolve(state.drawings.get(t)) : fetchDrawing(t),
+      api.compare(t),
+      api.dropped(t),
+    ]);
+    if (state.compareKey !== key) return;
+    paint($("cmp-mine"), mine.bitmap);
+    paint($("cmp-dropped"), dropped.bitmap, false);
+    $("cmp-dropped").hidden = !$("show-dropped").checked;
+    paint($("cmp-generated"), gen.bitmap);
+    const loss = (v) => (v === null || v === undefined ? "–" : Number(v).toFixed(4));
+    const parts = [
+      `keyframe ${fmtFrame(t)} (${k.stage})`,
+      `embedding loss ${loss(cmp.loss)} (StyleNet start ${loss(cmp.z0_loss)})`,
+      `${pct(cmp.dropped_ink)} of your ink is not reproduced (red)`,
+      `${pct(cmp.added_ink)} of the generated ink is not in your drawing`,
+    ];
+    if (cmp.unpaired_ink !== null && cmp.unpaired_ink !== undefined) {
+      parts.push(`${pct(cmp.unpaired_ink)} unpaired ink: these strokes cannot be reproduced at other frames`);
+    }
+    info.textContent = parts.join(" · ");
+    window.studio.compared = cmp;
+  } catch (err) {
+    state.compareKey = null;
+    failed(err, `compare keyframe ${fmtFrame(t)}`);
+  }
+}
+
 // -- navigation ----------------------------------------------------------------------------------
 function onFrame(index, source) {
   const t = state.times[index];
@@ -575,6 +916,7 @@ function onFrame(index, source) {
   refreshGenerated(t);
   refreshReference(t);
   renderKeyframes();
+  if ($("compare-toggle").checked) refreshCompare();
   prefetch();
 }
 
@@ -594,21 +936,37 @@ function setWidth(w) {
   $("width-out").textContent = v.toFixed(2).replace(/\.?0+$/, "") || "0";
 }
 
+const CONTROLS = "button, input, select, textarea, a[href], summary, [tabindex], [contenteditable]";
+
+/** The focused control, if any: while one has the keyboard focus its keys act on it. */
+function focusedControl() {
+  const el = document.activeElement;
+  if (!el || el === document.body || el === document.documentElement) return null;
+  return el.matches(CONTROLS) ? el : null;
+}
+
 function bindKeys() {
   window.addEventListener("keydown", (ev) => {
-    const el = ev.target;
-    const typing =
-      el instanceof HTMLElement &&
-      (el.tagName === "SELECT" ||
-        el.isContentEditable ||
-        (el.tagName === "INPUT" && !["range", "checkbox"].includes(el.type)));
-    if (typing) return;
+    if (ev.defaultPrevented || document.querySelector("dialog[open]")) return;
+    const control = focusedControl();
+    if (control) {
+      // Space presses the button, arrows move the slider, letters type: shortcuts wait.
+      if (ev.key === "Escape") control.blur();
+      return;
+    }
     const ctrl = ev.ctrlKey || ev.metaKey;
     const key = ev.key;
+    if (ctrl && (key === "s" || key === "S")) {
+      ev.preventDefault();
+      save();
+      return;
+    }
     if (ctrl && (key === "z" || key === "Z")) {
       ev.preventDefault();
       if (ev.shiftKey) sheet.redo();
-      else if (!sheet.undo()) message("nothing to undo on this frame's sheet");
+      else if (!sheet.undo() && !(state.undo && undoDelete())) {
+        message("nothing to undo on this frame's sheet");
+      }
       return;
     }
     if (ctrl && (key === "y" || key === "Y")) {
@@ -662,6 +1020,15 @@ function bindKeys() {
       case "]":
         setWidth(sheet.lineWidth + 0.25);
         break;
+      case "c":
+      case "C":
+        $("compare-toggle").checked = !$("compare-toggle").checked;
+        refreshCompare();
+        break;
+      case "?":
+        ev.preventDefault();
+        $("shortcuts").showModal();
+        break;
       default:
     }
   });
@@ -701,10 +1068,31 @@ function bindControls() {
     $("layer-sheet").style.visibility = ev.target.checked ? "visible" : "hidden";
     updateEditing();
   });
-  // Sliders and buttons give the keyboard back to the shortcuts once used.
-  for (const el of document.querySelectorAll("input[type=range], button, input[type=checkbox]")) {
-    el.addEventListener("pointerup", () => setTimeout(() => el.blur(), 0));
-  }
+  // Sliders, buttons and check boxes used with the pointer give the keyboard back to the shortcuts
+  // (a keyboard user who tabbed to one keeps it: its keys act on it).
+  document.addEventListener(
+    "pointerup",
+    () =>
+      setTimeout(() => {
+        const el = document.activeElement;
+        if (el && el.matches("input[type=range], button, input[type=checkbox]") && !el.closest("dialog")) el.blur();
+      }, 0),
+    true,
+  );
+  $("help").addEventListener("click", () => $("shortcuts").showModal());
+  $("toast-undo").addEventListener("click", undoDelete);
+  $("banner-retry").addEventListener("click", reconnect);
+  $("compare-toggle").addEventListener("change", refreshCompare);
+  $("show-dropped").addEventListener("change", (ev) => {
+    $("cmp-dropped").hidden = !ev.target.checked;
+  });
+  $("stroke-style").addEventListener("change", () => showGenerated(currentTime()));
+  window.addEventListener("beforeunload", (ev) => {
+    if (needsLeavePrompt()) {
+      ev.preventDefault();
+      ev.returnValue = ""; // the browser asks "Leave site? Changes you made may not be saved."
+    }
+  });
   $("layer-sheet").addEventListener("pointerdown", (ev) => {
     const hint = $("pressure-hint");
     if (ev.pointerType === "pen" || ev.pointerType === "touch") {
@@ -713,6 +1101,12 @@ function bindControls() {
       hint.textContent = "pressure: mouse (constant width)";
     }
   });
+}
+
+/** Keyframes not saved to the shot, or a draft not on the server yet: closing would lose them. */
+function needsLeavePrompt() {
+  if (state.pendingDrafts.size) return true;
+  return state.unsaved.count > 0 && state.lost !== "restarted";
 }
 
 // -- start ---------------------------------------------------------------------------------------
@@ -783,10 +1177,14 @@ async function main() {
   generated = new Layer($("layer-generated"), state.width, state.height);
   sheet = new Sheet($("layer-sheet"), state.width, state.height, scale);
   sheet.onchange = (kind) => {
-    if (kind !== "reset") state.sheetDirty = true;
+    const edit = kind !== "reset" && kind !== "draft";
+    if (edit) state.sheetDirty = true;
     sheetHasInkCached = sheetHasInk();
     updateEditing();
-    if (kind !== "reset") renderKeyframes();
+    if (edit) {
+      renderKeyframes();
+      if (state.sheetTime !== null) scheduleDraft(state.sheetTime);
+    }
   };
   fitStack($("stack"), $("stage-box"), state.width, state.height);
 
@@ -806,6 +1204,8 @@ async function main() {
   Object.assign(window.studio, {
     timeline,
     sheet,
+    lost: null,
+    needsLeavePrompt,
     generated,
     reference,
     currentTime,
@@ -817,8 +1217,13 @@ async function main() {
     }),
   });
 
+  setUnsaved(shot.unsaved || { count: 0, changed: [], deleted: [] });
+  state.serverDrafts = new Set(shot.drafts || []);
+  timeline.setDrafts(state.serverDrafts);
+  for (const note of shot.notices || []) message(note);
   onFrame(0, "start");
   renderKeyframes();
+  renderExports();
   status(readyText());
   window.studio.ready = true;
   pollFrames();

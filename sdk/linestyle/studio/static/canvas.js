@@ -140,6 +140,19 @@ export class Sheet {
     this._changed("load");
   }
 
+  /** The sheet as it is (sheet resolution, ink in the alpha channel): a draft to keep. */
+  toDraftBlob() {
+    return new Promise((resolve) => this.canvas.toBlob(resolve, "image/png"));
+  }
+
+  /** Put a kept draft back (not undoable: it is where this sheet starts from). */
+  restoreDraft(bitmap) {
+    this.ctx.globalCompositeOperation = "source-over";
+    this.ctx.clearRect(0, 0, this.canvas.width, this.canvas.height);
+    this.ctx.drawImage(bitmap, 0, 0, this.canvas.width, this.canvas.height);
+    this._changed("draft");
+  }
+
   /** The drawing at the model's resolution as a PNG blob: black ink on white paper. */
   toBlob() {
     const out = document.createElement("canvas");

@@ -4,7 +4,15 @@
 // Each frame also shows how current its generated drawing is (a thin band under the track):
 // grey = not generated yet, amber = the StyleNet code z0 (quick preview), green = refined.
 
-const BAND = { none: "#d9d6cf", stale: "#c8c3b8", z0: "#e0a43a", refined: "#4f9a5a" };
+// grey-blue = drawn with the bundle's preset (there are no keyframes yet). A small dot above the
+// track marks a frame with a draft on its sheet.
+const BAND = {
+  none: "#d9d6cf",
+  stale: "#c8c3b8",
+  z0: "#e0a43a",
+  refined: "#4f9a5a",
+  preset: "#9aa7b8",
+};
 
 export class Timeline {
   constructor(canvas, times, fps) {
@@ -13,7 +21,8 @@ export class Timeline {
     this.fps = fps > 0 ? fps : 24;
     this.index = 0;
     this.keyframes = new Set(); // time codes
-    this.quality = new Map(); // time -> "stale" | "z0" | "refined"
+    this.quality = new Map(); // time -> "stale" | "z0" | "refined" | "preset"
+    this.drafts = new Set(); // time codes with a draft on the sheet
     this.playing = false;
     this.onchange = null; // (index, source) => void
     this.onplay = null; // (playing) => void
@@ -71,6 +80,11 @@ export class Timeline {
 
   setQuality(map) {
     this.quality = map;
+    this.draw();
+  }
+
+  setDrafts(times) {
+    this.drafts = new Set(times);
     this.draw();
   }
 
@@ -178,6 +192,13 @@ export class Timeline {
       ctx.fill();
       ctx.stroke();
     }
+    // drafts: small dots above the track
+    ctx.fillStyle = "#55504a";
+    for (const t of this.drafts) {
+      ctx.beginPath();
+      ctx.arc(g.x(this.indexOf(t)), 3, 2, 0, Math.PI * 2);
+      ctx.fill();
+    }
     // playhead
     const px = g.x(this.index);
     ctx.strokeStyle = this.playing ? "#2c6fbb" : "#1d1b18";
@@ -186,6 +207,9 @@ export class Timeline {
     ctx.moveTo(px, 2);
     ctx.lineTo(px, trackY + 10);
     ctx.stroke();
+    c.setAttribute("aria-valuemax", String(Math.max(0, n - 1)));
+    c.setAttribute("aria-valuenow", String(this.index));
+    c.setAttribute("aria-valuetext", `frame ${this.times[this.index]}`);
   }
 
   _bind() {
@@ -212,5 +236,25 @@ export class Timeline {
     };
     c.addEventListener("pointerup", stop);
     c.addEventListener("pointercancel", stop);
+    // The focused timeline is a slider: the keys act on it (and nowhere else).
+    c.addEventListener("keydown", (ev) => {
+      if (ev.ctrlKey || ev.metaKey || ev.altKey) return;
+      const keys = {
+        ArrowRight: () => (ev.shiftKey ? this.jumpKey(1) : this.step(1)),
+        ArrowUp: () => this.step(1),
+        ArrowLeft: () => (ev.shiftKey ? this.jumpKey(-1) : this.step(-1)),
+        ArrowDown: () => this.step(-1),
+        PageUp: () => this.step(10),
+        PageDown: () => this.step(-10),
+        Home: () => this.seek(0),
+        End: () => this.seek(this.length - 1),
+        " ": () => this.toggle(),
+      };
+      const act = keys[ev.key];
+      if (!act) return;
+      ev.preventDefault();
+      if (ev.key !== " ") this.pause();
+      act();
+    });
   }
 }
