@@ -12,129 +12,13 @@ from __future__ import annotations
 
 import os
 import shutil
-import socket
-import threading
-import time
 from pathlib import Path
 from urllib.parse import urlsplit
 
 import pytest
+from studio_pages import DOCS_SCREENSHOT, PEN_STROKE, SKIP_WITHOUT_CHROMIUM, wait_for
 
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-sync",
-]
-ROOT = Path(__file__).resolve().parents[2]
-# Set LINESTYLE_DOCS_SCREENSHOT=1 to refresh the README's screenshot (docs/images/studio.png).
-DOCS_SCREENSHOT = ROOT / "docs" / "images" / "studio.png"
-
-pytestmark = pytest.mark.skipif(
-    not CHROMIUM.exists(),
-    reason="needs Debian's chromium at /usr/bin/chromium (apt-get install -y chromium)",
-)
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@pytest.fixture
-def studio(tmp_path, shots, test_data):
-    """A running studio on a copy of the Spot turntable: (url, shot path, app)."""
-    pytest.importorskip("uvicorn")
-    import uvicorn
-    from linestyle.studio.app import create_app
-
-    shot = tmp_path / "spot_turntable.usdc"
-    shutil.copy(shots / "spot_turntable.usdc", shot)
-    port = _free_port()
-    app = create_app(
-        str(shot),
-        str(test_data / "tiny_model"),
-        tmp_path / "studio-out",
-        port=port,
-        embed_budget=1.0,
-        embed_steps=30,
-    )
-    server = uvicorn.Server(
-        uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", access_log=False)
-    )
-    thread = threading.Thread(target=server.run, name="studio-test-server", daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 20
-    while not server.started:
-        assert thread.is_alive(), "the studio server stopped during start-up"
-        assert time.monotonic() < deadline, "the studio server did not start within 20 s"
-        time.sleep(0.05)
-    try:
-        yield f"http://127.0.0.1:{port}/?token={app.state.token}", shot, app
-    finally:
-        server.should_exit = True
-        thread.join(10)
-
-
-@pytest.fixture
-def browser(tmp_path):
-    sync_api = pytest.importorskip("playwright.sync_api")
-    with sync_api.sync_playwright() as p:
-        context = p.chromium.launch_persistent_context(
-            str(tmp_path / "chromium-profile"),
-            executable_path=str(CHROMIUM),
-            headless=True,
-            args=CHROMIUM_ARGS,
-            viewport={"width": 1280, "height": 800},
-            accept_downloads=False,
-        )
-        try:
-            yield context
-        finally:
-            context.close()
-
-
-# A horizontal pen stroke with the given pressure; returns the sheet's count of inked pixels.
-PEN_STROKE = """(pressure) => {
-  const el = document.getElementById("layer-sheet");
-  const r = el.getBoundingClientRect();
-  const y = r.top + r.height * 0.15;
-  const send = (type, u) => el.dispatchEvent(new PointerEvent(type, {
-    pointerId: 7, pointerType: "pen", isPrimary: true, pressure, button: 0, buttons: 1,
-    clientX: r.left + r.width * u, clientY: y, bubbles: true, cancelable: true,
-  }));
-  send("pointerdown", 0.2);
-  for (let i = 1; i <= 30; i += 1) send("pointermove", 0.2 + 0.02 * i);
-  send("pointerup", 0.8);
-  const d = el.getContext("2d").getImageData(0, 0, el.width, el.height).data;
-  let n = 0;
-  for (let i = 3; i < d.length; i += 4) if (d[i] > 128) n += 1;
-  return n;
-}"""
-
-
-def wait_for(page, js: str, arg=None, timeout: float = 20.0, what: str | None = None):
-    """Poll the function ``js(arg)`` in the page until it returns something truthy (the page's
-    CSP forbids Playwright's wait_for_function, which compiles its predicate with eval)."""
-    deadline = time.monotonic() + timeout
-    while True:
-        value = page.evaluate(js, arg)
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            state = page.evaluate(
-                "() => ({status: document.getElementById('status').textContent,"
-                " messages: document.getElementById('messages').innerText,"
-                " job: document.getElementById('job-text').textContent})"
-            )
-            raise AssertionError(f"timed out waiting for {what or js}; page: {state}")
-        time.sleep(0.05)
+pytestmark = pytest.mark.skipif(**SKIP_WITHOUT_CHROMIUM)
 
 
 def test_studio_draw_keyframe_play_save_delete(studio, browser, tmp_path):
