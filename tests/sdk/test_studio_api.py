@@ -926,3 +926,13 @@ def test_an_old_link_in_a_browser_gets_a_page_that_says_what_to_do(client):
     assert "open the URL the studio printed" in r.text and "old-token" not in r.text
     r = client.get("/api/shot", headers={"X-LineStyle-Token": "old", "Sec-Fetch-Mode": "cors"})
     assert r.status_code == 403 and "restarted" in r.json()["error"]
+
+
+def test_a_stale_cookie_from_the_last_launch_does_not_block_the_new_url(client):
+    stale = {"Cookie": f"linestyle_token_{PORT}=token-of-the-last-launch"}
+    r = client.get(f"/?token={TOKEN}", headers=stale)
+    assert r.status_code == 200
+    assert r.headers["set-cookie"].startswith(f"linestyle_token_{PORT}={TOKEN}")
+    # Alone, the stale cookie is still refused; it never adds to a wrong explicit token.
+    assert client.get("/api/shot", headers=stale).status_code == 403
+    assert client.get("/api/shot?token=wrong", headers=stale).status_code == 403

@@ -314,7 +314,10 @@ class SecurityMiddleware:
         bearer = auth[7:].strip() if auth[:7].lower() == "bearer " else None
         cookie_token = _cookie(headers.get("cookie", ""), cfg.cookie_name)
         explicit = [t for t in (query_token, header_token, bearer) if t]
-        candidates = explicit + ([cookie_token] if cookie_token and method in SAFE_METHODS else [])
+        # The cookie only stands in for a missing token: a stale one (from the previous launch on
+        # this port) next to the right explicit token is ignored, and replaced below.
+        cookie_ok = cookie_token and method in SAFE_METHODS
+        candidates = explicit or ([cookie_token] if cookie_ok else [])
         if not candidates:
             hint = (
                 "a state-changing request must send the token in the X-LineStyle-Token header"

@@ -69,6 +69,12 @@ function message(text, error = false) {
 }
 
 function failed(err, what) {
+  if (err instanceof TypeError && /fetch|network/i.test(err.message)) {
+    // No answer at all (the server stopped): the status line and the banner say so, once.
+    if (!state.lost) status("the studio server does not answer", true);
+    console.warn(what, err);
+    return;
+  }
   const text = err instanceof ApiError ? err.message : String(err && err.message ? err.message : err);
   message(`${what}: ${text}`, true);
   console.error(what, err);
@@ -207,7 +213,10 @@ async function refreshReference(t) {
 
 /** Background fetching: stale drawings nearest the playhead first, then references. */
 let prefetching = 0;
+let prefetchFailures = 0; // in a row: back off, never a tight retry loop against a lost server
+let prefetchTimer = null;
 function prefetch() {
+  if (state.lost || prefetchTimer !== null) return;
   while (prefetching < PREFETCH) {
     const here = currentTime();
     const order = state.times
@@ -229,10 +238,22 @@ function prefetch() {
     }
     prefetching += 1;
     job
-      .catch(() => {})
+      .then(() => {
+        prefetchFailures = 0;
+      })
+      .catch(() => {
+        prefetchFailures += 1;
+      })
       .finally(() => {
         prefetching -= 1;
-        prefetch();
+        if (prefetchFailures && prefetchTimer === null) {
+          prefetchTimer = setTimeout(() => {
+            prefetchTimer = null;
+            prefetch();
+          }, Math.min(5000, 250 * 2 ** Math.min(prefetchFailures, 5)));
+        } else {
+          prefetch();
+        }
       });
   }
 }
@@ -710,6 +731,7 @@ function lostServer(why) {
   $("banner").hidden = false;
   status(why === "restarted" ? "server restarted" : "server stopped", true);
   window.studio.lost = why;
+  window.studio.lostAt = Date.now();
 }
 
 function reconnect() {
