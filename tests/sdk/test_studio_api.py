@@ -748,6 +748,8 @@ def test_journal_restores_unsaved_keyframes_on_the_next_start(
     # The refined keyframe comes back with its exact code and report; the other is refined now.
     assert after[6.0]["code_hash"] == before[6.0]["code_hash"]
     assert after[6.0]["report"] == before[6.0]["report"]
+    assert s2.records[6.0].appearance == s1.records[6.0].appearance is not None
+    assert after[6.0]["unpaired_ink"] == before[6.0]["unpaired_ink"] is not None
     np.testing.assert_array_equal(s2.records[6.0].code, s1.records[6.0].code)
     info = second.get("/api/shot", headers=AUTH).json()
     assert info["restored"]["keyframes"] == [6.0, 30.0]
@@ -768,6 +770,8 @@ def test_journal_restores_unsaved_keyframes_on_the_next_start(
         third = make_client()
         keys = keys_of(third)
         assert [(t, k["source"]) for t, k in keys.items()] == [(6.0, "sidecar"), (30.0, "sidecar")]
+        # The sidecar carries each keyframe's stroke appearance (render uses it).
+        assert keys[6.0]["unpaired_ink"] == after[6.0]["unpaired_ink"]
         assert session_of(third).restored["keyframes"] == []
     finally:
         sidecar_path(s1.seq.path).unlink(missing_ok=True)
@@ -871,7 +875,13 @@ def test_compare_shows_the_ink_the_model_dropped(client):
     assert info["loss"] is not None and info["loss"] <= info["z0_loss"]
     assert info["ink"] == int((drawing > 0.5).sum())
     assert 0.0 < info["dropped_ink"] < 1.0 and 0.0 <= info["added_ink"] <= 1.0
-    assert info["unpaired_ink"] is None  # the stroke-appearance stage has not measured it
+    # The stroke appearance learned from the keyframe: the hatching has no line to follow.
+    assert 0.0 < info["unpaired_ink"] < 1.0
+    key = keys_of(client)[16.0]
+    assert key["unpaired_ink"] == info["unpaired_ink"]
+    assert session_of(client).records[16.0].appearance["unpaired_ink"] == pytest.approx(
+        info["unpaired_ink"], abs=1e-4
+    )
     mask = decode(client.get("/api/keyframes/16/dropped.png", headers=AUTH).content)
     red = mask[..., 3] > 0
     assert red[2:14, 2:14].sum() > 0.5 * (drawing[2:14, 2:14] > 0.5).sum()

@@ -197,7 +197,8 @@ def encode_key(rec, drawing_file: str | None) -> dict:
         "code": _code_list(rec.code),
         "z0": _code_list(rec.z0),
         "report": rec.report,
-        "unpaired_ink": getattr(rec, "unpaired_ink", None),
+        "appearance": rec.appearance,
+        "unpaired_ink": rec.unpaired_ink,
     }
 
 

@@ -85,8 +85,10 @@ class KeyRecord:
     drawing_hash: str | None = None
     drawing_path: str | None = None  # where the sidecar says the drawing is (sidecar keyframes)
     revision: int = 0
-    # Share of the drawing's ink that cannot be reproduced at other frames (the stroke-appearance
-    # stage fills it in; None = not measured).
+    # The stroke appearance learned from the drawing (linestyle.strokes.appearance, JSON dict) and
+    # its share of ink with no generated line to follow, which other frames cannot reproduce
+    # (None = not learned yet).
+    appearance: dict | None = None
     unpaired_ink: float | None = None
 
     def to_dict(self) -> dict:
@@ -729,7 +731,7 @@ class StudioSession:
                 if self.records.get(rec.time) is not rec:
                     continue
                 rec.z0, rec.code, rec.stage = z0, z0, "z0"
-                rec.report = None
+                rec.report = rec.appearance = rec.unpaired_ink = None
             self._journal()
             done["z0"].append(rec.time)
             done["frames"] += self.regenerate(ctx, rec.time, (0.0, 0.3))
@@ -749,11 +751,32 @@ class StudioSession:
                 if self.records.get(rec.time) is not rec:
                     continue
                 rec.code, rec.stage, rec.report = z, "refined", report
+                rec.appearance = rec.unpaired_ink = None  # learned again for the new code
             self._journal()
             done["refined"].append(rec.time)
             ctx.progress(lo + 0.8 * (hi - lo), "refined", f"refined frame {_fmt(rec.time)}",
                          frame=rec.time)  # fmt: skip
             done["frames"] += self.regenerate(ctx, rec.time, (lo + 0.8 * (hi - lo), hi))
+        # Phase 3: the stroke appearance of every keyframe that has a code but none yet (it is
+        # paired with the frame the model generates from that code: after refinement).
+        with self.lock:
+            need = by_distance(
+                r for r in self.records.values()
+                if r.code is not None and r.appearance is None and r.drawing is not None
+                and (r.stage == "refined" or not r.refine)
+            )  # fmt: skip
+        for rec in need:
+            ctx.check()
+            ctx.progress(ctx.job.progress, "appearance",
+                         f"stroke appearance of frame {_fmt(rec.time)}", frame=rec.time)  # fmt: skip
+            code = rec.code
+            app = self._appearance(rec, code)
+            with self.lock:
+                if self.records.get(rec.time) is not rec or rec.code is not code:
+                    continue
+                rec.appearance = app.to_dict() if app is not None else {}
+                rec.unpaired_ink = rec.appearance.get("unpaired_ink")  # as the sidecar keeps it
+            self._journal()
         # Anything else that differs (stage-only changes, a delete with nothing to refine).
         done["frames"] += self.regenerate(ctx, focus)
         ctx.mark("refined_done")
@@ -769,6 +792,18 @@ class StudioSession:
             self._set_target(rec.time, rec.drawing), training_stroke_width(self.size)
         )
         return np.asarray(self.model.encode_style(target, maps), np.float32).reshape(-1)
+
+    def _appearance(self, rec: KeyRecord, code: np.ndarray):
+        """The stroke appearance of a keyframe drawing against G(g, code) at its frame, or None
+        where it cannot be learned (no strokes on one side: logged)."""
+        from ..embed import keyframe_appearance
+
+        try:
+            drawing = self._set_target(rec.time, rec.drawing)  # the active line set's ink
+            return keyframe_appearance(self.model, drawing, self.maps(rec.time), code)
+        except LineStyleError as exc:
+            log.warning("frame %s: no stroke appearance (%s)", _fmt(rec.time), exc)
+            return None
 
     def _refine(self, ctx: JobContext, rec: KeyRecord, span) -> tuple[np.ndarray, dict]:
         from ..embed import embed
@@ -920,6 +955,7 @@ class StudioSession:
                 drawing_hash=key.get("drawing_hash"),
                 drawing_path=key.get("drawing_path"),
                 revision=int(key.get("revision", 0)),
+                appearance=key.get("appearance"),
                 unpaired_ink=key.get("unpaired_ink"),
             )
             if not same_model or code is None or code.shape != (self.model.z_dim,):
@@ -927,7 +963,7 @@ class StudioSession:
                     log.warning("journal keyframe %s: no drawing to embed again; skipped",
                                 _fmt(t))  # fmt: skip
                     continue
-                rec.code = rec.z0 = rec.report = None
+                rec.code = rec.z0 = rec.report = rec.appearance = rec.unpaired_ink = None
                 rec.stage, rec.refine = "queued", True
             sets.setdefault(str(key.get("line_set") or ""), {})[t] = rec
         with self.lock:  # the session starts on the default line set
@@ -1060,6 +1096,8 @@ class StudioSession:
                 source="sidecar",
                 drawing_hash=key.drawing_hash,
                 drawing_path=key.drawing,
+                appearance=key.appearance,
+                unpaired_ink=(key.appearance or {}).get("unpaired_ink"),
             )
         log.info("%s: %d keyframes from the sidecar", self.seq.path, len(self.records))
 
@@ -1090,12 +1128,12 @@ class StudioSession:
                 records = [(k, r[t]) for k, r in by_set.items() for t in sorted(r)]
                 saved = {(k, r.time): _fingerprint(r) for k, r in records if r.code is not None}
                 # codes, stages and reports as of now (a refinement may finish while this writes)
-                snap = {(k, r.time): (r.code, r.stage, r.report) for k, r in records}
+                snap = {(k, r.time): (r.code, r.stage, r.report, r.appearance) for k, r in records}
             for line_set, rec in records:
                 if (line_set, rec.time) not in saved:
                     skipped.append(rec.time)
                     continue
-                code, stage, report = snap[(line_set, rec.time)]
+                code, stage, report, appearance = snap[(line_set, rec.time)]
                 if stage != "refined":
                     unrefined.append(rec.time)
                 path, digest = rec.drawing_path, rec.drawing_hash
@@ -1110,6 +1148,7 @@ class StudioSession:
                     path,
                     digest,
                     report,
+                    appearance or None,
                     line_set=line_set,
                     model_fingerprint=self._fingerprint(),
                 )

@@ -438,6 +438,9 @@ function keyStageText(k) {
   if (k.stage === "refined" && k.report && k.report.final_loss !== undefined) {
     text += ` · loss ${Number(k.report.final_loss).toFixed(3)}`;
   }
+  if (k.unpaired_ink !== null && k.unpaired_ink !== undefined && k.unpaired_ink >= 0.05) {
+    text += ` · ${Math.round(k.unpaired_ink * 100)} % unpaired ink`;
+  }
   return text;
 }
 
