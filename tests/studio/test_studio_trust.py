@@ -241,8 +241,12 @@ def test_studio_an_artist_can_trust(studio, browser, tmp_path):
     assert ink_in(page, "cmp-mine", corner) > 10
     assert ink_in(page, "cmp-generated", corner) < 0.25 * ink_in(page, "cmp-mine", corner)
     assert ink_in(page, "cmp-dropped", corner, red=True) > 0  # the hatching is marked dropped
+    # The stroke appearance, learned after the refinement, adds the unpaired-ink share.
+    wait_for(page, "() => /unpaired ink/.test(document.getElementById('cmp-info').textContent)",
+             what="the unpaired-ink share")  # fmt: skip
     info = page.locator("#cmp-info").inner_text()
     assert "embedding loss" in info and "not reproduced" in info
+    assert page.evaluate("() => window.studio.compared.unpaired_ink") > 0
     page.screenshot(path=str(tmp_path / "studio-compare.png"))
     page.keyboard.press("c")
     assert page.locator("#stack").is_visible()
@@ -264,7 +268,7 @@ def test_studio_an_artist_can_trust(studio, browser, tmp_path):
     png = hashlib.sha256(api_get(app, "/api/keyframes/5/drawing.png").content).hexdigest()
     page.locator("#key-list li .key-delete").click()
     wait_for(page, "() => !window.studio.state.keyframes.length", what="the delete")
-    assert page.locator("#toast").is_visible()
+    wait_for(page, "() => !document.getElementById('toast').hidden", what="the Undo offer")
     assert "Keyframe 5 deleted" in page.locator("#toast").inner_text()
     page.locator("#toast-undo").click()
     wait_for(page, "() => window.studio.state.keyframes.length === 1", what="the undo")

@@ -36,6 +36,7 @@ const state = {
   unsaved: { count: 0, changed: [], deleted: [] }, // what Save to shot would change
   serverDrafts: new Set(), // frames whose draft the server keeps (survives reload and restart)
   draftTimers: new Map(), // frame -> pending draft upload
+  draftSync: new Map(), // frame -> the draft upload in flight (a Promise)
   pendingDrafts: new Set(), // frames whose latest sheet is not on the server yet
   lost: null, // null | "restarted" | "stopped": the server is gone, polling stopped
   styled: new Map(), // `${t}@${version}:${style}` -> ImageBitmap (stroke-style previews)
@@ -302,13 +303,25 @@ function scheduleDraft(t) {
   );
 }
 
-/** Send the sheet of frame t (the current sheet) to the server, or drop the draft if empty. */
-async function syncDraft(t) {
+/** Send the sheet of frame t (the current sheet) to the server, or drop the draft if empty;
+ * one upload per frame at a time, in order (a keyframe upload waits for it: see submitKeyframe). */
+function syncDraft(t) {
   clearTimeout(state.draftTimers.get(t));
   state.draftTimers.delete(t);
-  if (state.sheetTime !== t) return;
+  if (state.sheetTime !== t) return Promise.resolve();
   const empty = sheet.isEmpty();
-  const blob = empty ? null : await sheet.toDraftBlob(); // the canvas is copied at the call
+  const blob = empty ? null : sheet.toDraftBlob(); // the canvas is copied at the call
+  const prev = state.draftSync.get(t) || Promise.resolve();
+  const p = prev.then(() => sendDraft(t, empty, blob));
+  state.draftSync.set(t, p);
+  p.finally(() => {
+    if (state.draftSync.get(t) === p) state.draftSync.delete(t);
+  });
+  return p;
+}
+
+async function sendDraft(t, empty, pending) {
+  const blob = await pending;
   try {
     if (empty) {
       if (state.serverDrafts.has(t)) await api.deleteDraft(t);
@@ -428,6 +441,7 @@ function renderKeyframes() {
   timeline.setKeyframes(state.keyframes.map((k) => k.frame));
   $("add-key").textContent = keyAt(here) ? "Replace keyframe (K)" : "Add keyframe (K)";
   updateBadge();
+  if ($("compare-toggle").checked) refreshCompare();
 }
 
 function keyStageText(k) {
@@ -482,6 +496,10 @@ async function submitKeyframe(t = currentTime()) {
   state.busyKeys.add(t);
   const replace = Boolean(keyAt(t));
   try {
+    // A draft upload of this sheet must not land after the keyframe (which retires the draft).
+    clearTimeout(state.draftTimers.get(t));
+    state.draftTimers.delete(t);
+    await (state.draftSync.get(t) || Promise.resolve());
     const blob = await sheet.toBlob();
     const start = performance.now();
     const since = state.version;
@@ -900,7 +918,7 @@ async function refreshCompare() {
     return;
   }
   const d = state.drawings.get(t);
-  const key = `${t}@${d ? d.version : 0}@${k.revision}@${k.stage}@${k.code_hash}`;
+  const key = `${t}@${d ? d.version : 0}@${k.revision}@${k.stage}@${k.code_hash}@${k.unpaired_ink}`;
   if (state.compareKey === key) return;
   state.compareKey = key;
   try {
