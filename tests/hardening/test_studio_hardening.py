@@ -119,6 +119,8 @@ def test_save_on_a_full_disk_is_507_and_keeps_the_sidecar(small_shot, tiny_model
         _add_keyframes(client, [1])
         assert client.post("/api/save").status_code == 200
         _add_keyframes(client, [4])
+        # The edit job goes on after z0 (stroke appearance, journal): let it finish first.
+        assert app.state.session.jobs.wait_idle(60)
         before = snapshot(tmp_path)
         for budget in (0, 50, 400):
             with disk_full(after_bytes=budget):

@@ -223,7 +223,8 @@ class StudioSession:
         self._split = _split_generators(model)
         self.jobs = JobManager()
         # Deleted keyframes, newest last, kept whole so that an undo restores them exactly.
-        self.trash: OrderedDict[float, KeyRecord] = OrderedDict()
+        # (line set, frame) -> record.
+        self.trash: OrderedDict[tuple[str, float], KeyRecord] = OrderedDict()
         self.notices: list[str] = []  # one-line messages for the page (restored work, ...)
         self.journal_error: str | None = None
         # (line set, frame) -> fingerprint of what the sidecar holds
@@ -642,7 +643,7 @@ class StudioSession:
             if old is not None:
                 rec.code = old.code
             self.records[t] = rec
-            self.trash.pop(t, None)  # an undo must not bring back an older keyframe over this one
+            self.trash.pop((self.active_set, t), None)  # no undo of an older one over this one
             kind = "replace" if old is not None else "add"
             job = self.jobs.submit(kind, lambda ctx: self._edit_job(ctx, t), frame=t,
                                    supersede=True)  # fmt: skip
@@ -658,8 +659,8 @@ class StudioSession:
             rec = self.records.pop(t, None)
             if rec is None:
                 raise StudioHTTPError(404, f"no keyframe at frame {_fmt(t)}; {self._have()}")
-            self.trash.pop(t, None)
-            self.trash[t] = rec
+            self.trash.pop((self.active_set, t), None)
+            self.trash[(self.active_set, t)] = rec
             while len(self.trash) > TRASH_KEEP:
                 self.trash.popitem(last=False)
             job = self.jobs.submit("delete", lambda ctx: self._edit_job(ctx, t), frame=t,
@@ -674,7 +675,7 @@ class StudioSession:
                 raise StudioHTTPError(
                     409, f"frame {_fmt(t)} is a keyframe again; delete it before restoring"
                 )
-            rec = self.trash.pop(t, None)
+            rec = self.trash.pop((self.active_set, t), None)
             if rec is None:
                 raise StudioHTTPError(
                     404, f"no deleted keyframe at frame {_fmt(t)} to restore (the undo window "
