@@ -37,7 +37,7 @@ def test_studio_draw_keyframe_play_save_delete(studio, browser, tmp_path):
     wait_for(page, "() => window.studio && window.studio.ready", what="the page to start")
     # The initial job draws every frame; frame 0's drawing and its shading reference are shown.
     wait_for(page, "() => window.studio.shown().version > 0", what="frame 0's drawing")
-    wait_for(page, "() => window.studio.reference.key === 'shading:0'", what="the reference")
+    wait_for(page, "() => window.studio.reference.key === 'shading:0:'", what="the reference")
     first = page.evaluate("() => window.studio.shown()")
     assert first["time"] == 0
     assert page.locator("#frame-no").inner_text() == "0"
@@ -52,9 +52,9 @@ def test_studio_draw_keyframe_play_save_delete(studio, browser, tmp_path):
 
     # Geometry-map preview toggle: the reference switches to the depth map and back.
     page.select_option("#reference", "depth")
-    wait_for(page, "() => window.studio.reference.key === 'depth:0'", what="the depth preview")
+    wait_for(page, "() => window.studio.reference.key === 'depth:0:'", what="the depth preview")
     page.select_option("#reference", "shading")
-    wait_for(page, "() => window.studio.reference.key === 'shading:0'", what="shading again")
+    wait_for(page, "() => window.studio.reference.key === 'shading:0:'", what="shading again")
 
     # Draw a stroke with the mouse: a loop around the cow.
     box = page.locator("#layer-sheet").bounding_box()

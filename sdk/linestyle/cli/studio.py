@@ -134,6 +134,10 @@ def studio_command(
     )
     try:
         uvicorn.Server(config).run(sockets=[sock])
+    except KeyboardInterrupt:
+        # uvicorn re-raises the Ctrl+C it shut down on: the shutdown was clean (keyframes are in
+        # the journal), so exit 0 without click's "Aborted!".
+        pass
     finally:
         sock.close()
 

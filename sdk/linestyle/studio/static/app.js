@@ -22,7 +22,7 @@ const state = {
   known: new Map(), // time -> { version, stage } (from the server)
   drawings: new Map(), // time -> { version, stage, bitmap } (fetched)
   inflight: new Map(), // time -> Promise
-  references: new Map(), // `${kind}:${time}` -> ImageBitmap
+  references: new Map(), // refKey(kind, time) -> ImageBitmap
   refInflight: new Map(),
   drafts: new Map(), // time -> sheet state (unsaved drawings, one per frame)
   sheetTime: null,
@@ -186,8 +186,13 @@ function referenceKind() {
   return $("reference").value;
 }
 
+/** One name per reference image: its kind, frame and line set (prefetch checks the same). */
+function refKey(kind, t) {
+  return `${kind}:${t}:${state.lineSet || ""}`;
+}
+
 function fetchReference(kind, t) {
-  const key = `${kind}:${t}:${state.lineSet || ""}`;
+  const key = refKey(kind, t);
   if (state.references.has(key)) return Promise.resolve(state.references.get(key));
   if (state.refInflight.has(key)) return state.refInflight.get(key);
   const p = (kind === "shading" ? api.shading(t, state.lineSet) : api.map(t, kind))
@@ -202,7 +207,7 @@ function fetchReference(kind, t) {
 
 async function refreshReference(t) {
   const kind = referenceKind();
-  const key = `${kind}:${t}:${state.lineSet || ""}`;
+  const key = refKey(kind, t);
   if (reference.key === key) return;
   try {
     const bitmap = await fetchReference(kind, t);
@@ -232,7 +237,7 @@ function prefetch() {
     } else {
       const kind = referenceKind();
       const t = state.times.find(
-        (s) => !state.references.has(`${kind}:${s}`) && !state.refInflight.has(`${kind}:${s}`),
+        (s) => !state.references.has(refKey(kind, s)) && !state.refInflight.has(refKey(kind, s)),
       );
       if (t === undefined) return;
       job = fetchReference(kind, t);
