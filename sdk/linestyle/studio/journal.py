@@ -52,17 +52,11 @@ def shot_key(shot_path) -> str:
 
 
 def model_id(model) -> str:
-    """A fingerprint of a model bundle's contents (the sha256 of its file checksums): codes are
-    only meaningful for the model that made them."""
-    fingerprint = getattr(model, "fingerprint", None)
-    if isinstance(fingerprint, str) and fingerprint:
-        return fingerprint
-    files = (getattr(model, "manifest", None) or {}).get("files")
-    if files:
-        text = json.dumps(files, sort_keys=True)
-    else:
-        text = str(Path(str(getattr(model, "path", "model"))).resolve())
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+    """The model's fingerprint (:func:`linestyle.render.model_fingerprint`: a hash of the bundle's
+    file checksums): codes are only meaningful for the model that made them."""
+    from ..render import model_fingerprint
+
+    return model_fingerprint(model)
 
 
 def _code_list(code) -> list[float] | None:

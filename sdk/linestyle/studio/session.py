@@ -117,7 +117,7 @@ def array_hash(drawing) -> str:
     return hashlib.sha256(np.ascontiguousarray(drawing, np.float32).tobytes()).hexdigest()
 
 
-def _fingerprint(rec: KeyRecord) -> tuple:
+def _key_fingerprint(rec: KeyRecord) -> tuple:
     return (rec.drawing_hash, code_hash(rec.code))
 
 
@@ -857,7 +857,7 @@ class StudioSession:
             for t in sorted(self.records):
                 rec = self.records[t]
                 d = rec.to_dict()
-                d["saved"] = self._saved.get((self.active_set, t)) == _fingerprint(rec)
+                d["saved"] = self._saved.get((self.active_set, t)) == _key_fingerprint(rec)
                 out.append(d)
             return out
 
@@ -871,14 +871,16 @@ class StudioSession:
             return [(k, r[t]) for k, r in sorted(by_set.items()) for t in sorted(r)]
 
     def _fingerprints(self) -> dict[tuple[str, float], tuple]:
-        return {(k, r.time): _fingerprint(r) for k, r in self._all_records() if r.code is not None}
+        return {
+            (k, r.time): _key_fingerprint(r) for k, r in self._all_records() if r.code is not None
+        }
 
     def unsaved(self) -> dict:
         """What *Save to shot* would change: keyframes new or changed since the sidecar was read
         or written, and keyframes the sidecar holds that were deleted here (frames of every line
         set)."""
         with self.lock:
-            now = {(k, r.time): _fingerprint(r) for k, r in self._all_records()}
+            now = {(k, r.time): _key_fingerprint(r) for k, r in self._all_records()}
             changed = [key for key, fp in now.items() if self._saved.get(key) != fp]
             deleted = [key for key in self._saved if key not in now]
         return {"count": len(changed) + len(deleted), "changed": sorted(t for _, t in changed),
@@ -1127,7 +1129,7 @@ class StudioSession:
             with self.lock:  # every line set's keyframes (the active set's are in self.records)
                 by_set = {**self._set_records, self.active_set: self.records}
                 records = [(k, r[t]) for k, r in by_set.items() for t in sorted(r)]
-                saved = {(k, r.time): _fingerprint(r) for k, r in records if r.code is not None}
+                saved = {(k, r.time): _key_fingerprint(r) for k, r in records if r.code is not None}
                 # codes, stages and reports as of now (a refinement may finish while this writes)
                 snap = {(k, r.time): (r.code, r.stage, r.report, r.appearance) for k, r in records}
             for line_set, rec in records:
