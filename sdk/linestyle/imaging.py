@@ -12,6 +12,7 @@ import errno
 import os
 import re
 import tempfile
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -171,8 +172,6 @@ def file_lock(path: str | os.PathLike) -> Iterator[None]:
     The lock file is ``.<name>.lock`` beside ``path``; it stays (removing it would race a waiter).
     Re-entrant within one thread.
     """
-    import threading
-
     key = os.path.abspath(path)
     with _LOCKS_GUARD:
         lock = _LOCKS.setdefault(key, threading.RLock())
@@ -210,13 +209,8 @@ def file_lock(path: str | os.PathLike) -> Iterator[None]:
             _LOCK_DEPTH[key] = depth
 
 
-def _make_lock_registry():
-    import threading
-
-    return {}, threading.Lock()
-
-
-_LOCKS, _LOCKS_GUARD = _make_lock_registry()
+_LOCKS: dict[str, threading.RLock] = {}  # one re-entrant lock per absolute path written
+_LOCKS_GUARD = threading.Lock()
 _LOCK_DEPTH: dict[str, int] = {}  # only touched by the thread holding that path's RLock
 
 
