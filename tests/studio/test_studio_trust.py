@@ -300,7 +300,6 @@ def test_studio_an_artist_can_trust(studio, browser, tmp_path):
     assert {"color-contrast", "label", "button-name", "aria-valid-attr-value"} <= passed, passed
     page.screenshot(path=str(tmp_path / "studio-trust.png"))
     if os.environ.get("LINESTYLE_DOCS_SCREENSHOT"):
-        shutil.copy(tmp_path / "studio-compare.png", DOCS / "studio-compare.png")
         shutil.copy(tmp_path / "studio-shortcuts.png", DOCS / "studio-shortcuts.png")
 
     # Closing the tab with an unsaved keyframe: the browser's leave-page prompt.
