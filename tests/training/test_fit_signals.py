@@ -91,3 +91,27 @@ def test_handlers_are_restored_after_fit(tmp_path):
         assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
     finally:
         signal.signal(signal.SIGUSR1, previous)
+
+
+@pytest.mark.slow
+def test_farm_logs_get_one_line_per_logged_step(tmp_path):
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "linestyle_training.cli",
+            "fit",
+            "synthetic",
+            "-o",
+            str(tmp_path / "r"),
+        ]
+        + ["--steps", "2", "--log-every", "1", *BASE],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=ROOT,
+    )
+    assert res.returncode == 0, res.stderr[-2000:]
+    lines = [x.split()[:2] for x in res.stderr.splitlines() if x.startswith("training:")]
+    assert lines == [["training:", "1/2"], ["training:", "2/2"]]
+    assert "\r" not in res.stderr  # no redrawn bar in a log file

@@ -29,6 +29,7 @@ import json
 import logging
 import math
 import os
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -344,7 +345,10 @@ def fit(
     checkpoint_path = None
     step = start_step
     bar = None
-    if is_main and not options.quiet:
+    lines = False  # farm logs: one "training: N/M" line per logged step instead of a redrawn bar
+    if is_main and not options.quiet and not sys.stderr.isatty():
+        lines = True
+    elif is_main and not options.quiet:
         from tqdm import tqdm
 
         bar = tqdm(
@@ -415,6 +419,14 @@ def fit(
                         for key, value in last.items():
                             if key != "step":
                                 tensorboard.add_scalar(key, value, done)
+                if lines and (done % options.log_every == 0 or done == options.steps):
+                    shown = {k: f"{last[k]:.3g}" for k in list(last)[1:5]}
+                    print(
+                        f"training: {done}/{options.steps} "
+                        + " ".join(f"{k}={v}" for k, v in shown.items()),
+                        file=sys.stderr,
+                        flush=True,
+                    )
                 if bar is not None:
                     bar.update(1)
                     bar.set_postfix({k: f"{last[k]:.3g}" for k in list(last)[1:5]})
