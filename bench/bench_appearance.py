@@ -63,7 +63,11 @@ def procedural_shot(path: Path, frames: int = 24) -> Path:
     for t in range(frames):
         op.Set(3.0 * t, t)
     _define_mesh(
-        stage, "/Root/Turntable/Torus", shape.vertices, np.full(len(shape.faces), 3), shape.faces
+        stage,
+        "/Root/Turntable/Torus",
+        shape.vertices,
+        np.full(len(shape.faces), 3),
+        shape.faces.reshape(-1),
     )
     _add_camera(stage, eye=(0.0, 0.0, 5.0))
     stage.GetRootLayer().Save()

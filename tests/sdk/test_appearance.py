@@ -318,3 +318,14 @@ def test_restyled_sequence_flickers_no_more_than_the_generic_one(kind):
     ]
     unstyled = flicker_sequence(frames, back)
     assert flicker_sequence(out, back) <= 1.2 * unstyled
+
+
+def test_faint_generated_drawings_are_vectorised_whole():
+    # A model's drawing is often grey along whole lines: a fixed ½ threshold loses them.
+    key = rasterise([Stroke(p, 4.0) for p in shapes(0)], SIZE)
+    app = learn_appearance(key, generic(0) * 0.45)
+    assert app.paired_strokes >= len(shapes(0)) and app.unpaired_ink < 0.05
+    styler = AppearanceStyler({0.0: app}, SIZE)
+    out = styler.drawing(generic(6) * 0.45, None, 6.0)
+    assert sum(s.length for s in out) >= 0.9 * sum(s.length for s in vectorise(generic(6)))
+    assert medial_width(rasterise(out, SIZE)) == pytest.approx(medial_width(key), rel=0.15)

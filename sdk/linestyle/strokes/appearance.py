@@ -113,6 +113,17 @@ def _dense(stroke: Stroke, step: float = 1.0):
     return pts, thick, grid, tan
 
 
+def ink_threshold(drawing: np.ndarray) -> float:
+    """The vectorisation threshold of a generated drawing: half its typical line ink (the 90th
+    percentile of pixels above 0.1), between 0.2 and 0.5. A model's drawing is often grey (ink
+    0.4–0.6 along whole lines): a fixed ½ breaks those lines into fragments."""
+    d = np.asarray(drawing, dtype=np.float32)
+    v = d[d > 0.1]
+    if v.size < 16:
+        return 0.5
+    return float(np.clip(0.5 * np.quantile(v, 0.9), 0.2, 0.5))
+
+
 def orient(strokes: Sequence[Stroke], direction) -> list[Stroke]:
     """Strokes turned so that each runs along ``direction`` (chord · direction ≥ 0).
 
@@ -517,7 +528,8 @@ def learn_appearance(
         if size is None:
             size = (generic.shape[1], generic.shape[0])
         try:
-            generic = vectorise(np.asarray(generic, dtype=np.float32))
+            generic = np.asarray(generic, dtype=np.float32)
+            generic = vectorise(generic, threshold=ink_threshold(generic))
         except DrawingError:
             generic = []
     generic = [g for g in generic if g.length > 0]
@@ -976,7 +988,7 @@ class AppearanceStyler:
         from .vectorise import vectorise
 
         try:
-            strokes = vectorise(drawing)
+            strokes = vectorise(drawing, threshold=ink_threshold(drawing))
         except DrawingError:
             if np.asarray(drawing).ndim != 2:
                 raise
