@@ -19,7 +19,7 @@ visibility buffer for stroke identity). At t0 + 6 and t0 + 12, on strokes ≥ 20
 Cost: per frame, vectorise + restyle + raster at 256² and the raster of the same strokes scaled to
 1920×1080, against the generation of that frame (the peer, same run). The machine is shared.
 
-    .venv/bin/python bench/bench_appearance.py                       # Spot + procedural torus
+    .venv/bin/python bench/bench_appearance.py                       # Spot + procedural blob
     .venv/bin/python bench/bench_appearance.py --shot spot --figures # also docs/images/appearance_*
 """
 
@@ -257,7 +257,12 @@ def main() -> None:
         )
     if args.shot in ("procedural", "both"):
         with tempfile.TemporaryDirectory() as tmp:
-            path = procedural_shot(Path(tmp) / "torus.usda")
+            try:  # the procedural shot of "The keyframe's style carries" (issue 22)
+                from linestyle.testing.procedural import write_folded_blob
+
+                path = write_folded_blob(Path(tmp) / "blob.usda", frames=24)
+            except ImportError:
+                path = procedural_shot(Path(tmp) / "torus.usda")
             out["procedural"] = run_shot(
                 "procedural", path, model, args.t0, size, args.figures, args.embed_steps
             )
