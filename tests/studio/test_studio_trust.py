@@ -130,7 +130,9 @@ def test_studio_an_artist_can_trust(studio, browser, tmp_path):
     assert "empty" in page.locator("#confirm-text").inner_text()
     page.keyboard.press("Escape")
     wait_for(page, "() => !document.getElementById('confirm').open", what="the dialog to close")
-    assert keys(page) == [] and "no keyframe added" in page.locator("#messages").inner_text()
+    wait_for(page, "() => /no keyframe added/.test(document.getElementById('messages').textContent)",
+             what="the answer noted")  # fmt: skip
+    assert keys(page) == []
 
     # Keys on a focused control act on the control, not on the shortcuts.
     page.focus("#show-generated")
@@ -227,6 +229,14 @@ def test_studio_an_artist_can_trust(studio, browser, tmp_path):
     wait_for(page, "() => !document.getElementById('unsaved').hidden", what="the unsaved mark")
     assert page.locator("#unsaved").inner_text() == "1 unsaved change"
     assert "unsaved" in page.locator("#key-list li").inner_text()
+
+    # Progress lines name the frame being worked on (an edit job also refines other keyframes).
+    line = page.evaluate(
+        "() => window.studio.jobLine({kind: 'add', frame: 28, focus: 20, state: 'running',"
+        " phase: 'refine', message: 'L-BFGS on frame 20'})"
+    )
+    assert line == "frame 20: refine — L-BFGS on frame 20 (add of frame 28)"
+    assert page.locator("#job-text").inner_text().startswith(("frame 5:", "idle"))
 
     # Side by side: the artist's drawing and the generated frame, with the loss and dropped ink.
     page.keyboard.press("c")

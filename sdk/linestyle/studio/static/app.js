@@ -643,6 +643,19 @@ async function watchJob(id, { onDone } = {}) {
   }
 }
 
+/** The progress line of a job: it names the frame the job works on now (job.focus), and the
+ * edited frame only when that is another one. */
+function jobLine(job) {
+  const has = (v) => v !== null && v !== undefined;
+  const focus = has(job.focus) ? job.focus : job.frame;
+  const where = has(focus) ? `frame ${fmtFrame(focus)}: ` : "";
+  const why =
+    has(job.frame) && has(focus) && job.frame !== focus
+      ? ` (${job.kind} of frame ${fmtFrame(job.frame)})`
+      : ` (${job.kind})`;
+  return `${where}${job.state === "running" ? job.phase : job.state}${job.message ? ` — ${job.message}` : ""}${why}`;
+}
+
 function showJob(job) {
   $("job-bar").style.width = `${Math.round(job.progress * 100)}%`;
   const has = (v) => v !== null && v !== undefined;
@@ -657,13 +670,7 @@ function showJob(job) {
       if (k) li.querySelector(".stage").firstChild.textContent = keyStageText(k);
     }
   }
-  const where = has(focus) ? `frame ${fmtFrame(focus)}: ` : "";
-  const why = has(job.frame) && has(focus) && job.frame !== focus
-    ? ` (${job.kind} of frame ${fmtFrame(job.frame)})`
-    : has(job.frame) ? ` (${job.kind})` : ` (${job.kind})`;
-  $("job-text").textContent =
-    `${where}${job.state === "running" ? job.phase : job.state}` +
-    (job.message ? ` — ${job.message}` : "") + why;
+  $("job-text").textContent = jobLine(job);
   const e = state.edit;
   if (e && e.jobId === job.id) {
     const tm = job.timings || {};
@@ -1254,6 +1261,7 @@ async function main() {
     sheet,
     lost: null,
     needsLeavePrompt,
+    jobLine,
     generated,
     reference,
     currentTime,
