@@ -120,6 +120,7 @@ def test_unsaved_keyframes_survive_sigint_and_the_old_tab_says_what_to_do(
         # When the page showed it (the page's clock), after the new server first answered.
         shown = page.evaluate("() => window.studio.lostAt") / 1000 - up
         assert shown < 10, f"the instruction came {shown:.1f} s after the new server answered"
+        print(f"restart: the old tab's instruction {shown:.2f} s after the new server answered")
         text = page.locator("#banner-text").inner_text()
         assert "restarted" in text and "open the address it printed" in text
         assert "\n" not in text.strip()
