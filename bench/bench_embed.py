@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import time
 from pathlib import Path
@@ -23,6 +24,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+
+#: candidate optimisers run beside the shipped path (scipy L-BFGS-B): (label, extrapolate)
+CANDIDATES = (("own L-BFGS, Armijo", False), ("own L-BFGS, Armijo + doubling", True))
 
 
 def edited_npr(seq, t, size, label="sc1-rv1-ar1", remove=0.2, seed=0):
@@ -43,16 +47,48 @@ def time_to_converge(report, reference: float) -> float:
 
 
 def evaluations_to_converge(report, reference: float) -> int:
-    """Loss evaluations until within 1 % of ``reference``, from the seconds per evaluation."""
+    """Loss + gradient evaluations until within 1 % of ``reference`` (-1 if never): counted when
+    the report has per-iteration counts, else estimated from the seconds per evaluation."""
+    if report.evaluations_at:
+        for loss, n in zip(report.losses, report.evaluations_at, strict=False):
+            if loss <= reference * 1.01:
+                return int(n)
+        return -1
     t = time_to_converge(report, reference)
     if not np.isfinite(t):
         return -1
     return int(round(t / (report.seconds / max(report.evaluations, 1))))
 
 
+def cpu_seconds() -> float:
+    """User + system CPU time of this process (the machine may be shared: wall time is not the
+    cost of an evaluation there, CPU time is closer)."""
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def measured(run):
+    """``run()``'s report and the CPU milliseconds per evaluation it spent."""
+    c0 = cpu_seconds()
+    report = run()
+    return report, 1000 * (cpu_seconds() - c0) / max(report.evaluations, 1)
+
+
 def loss_at(report, iteration: int) -> float:
     """Best loss after ``iteration`` iterations (entry 0 is z0)."""
     return report.losses[min(iteration, len(report.losses) - 1)]
+
+
+def loss_at_evaluations(report, n: int) -> float:
+    """Best loss after at most ``n`` evaluations (a quiet machine's 10 s is about 95)."""
+    best = report.losses[0]
+    for loss, k in zip(report.losses, report.evaluations_at, strict=False):
+        if k > n:
+            break
+        best = loss
+    return best
 
 
 def time_at(report, iteration: int) -> float:
@@ -104,11 +140,117 @@ def torch_lbfgs(checkpoint, maps, target, z0, steps):
         float(res.fun),
         curve,
         stamps,
+        [],
         int(res.nfev),
         time.perf_counter() - start,
         int(res.nit),
         "",
     )
+
+
+def armijo_lbfgs(model, g, z0, target, maps, steps, extrapolate=False, tolerance=0.0):
+    """A candidate to replace scipy's L-BFGS-B (measured, not shipped: docs/embedding.md): two-loop
+    L-BFGS (20 pairs) with a backtracking Armijo search; with ``extrapolate``, an accepted unit
+    step is doubled while the loss alone (no gradient) keeps falling, and the gradient is taken at
+    the point kept. ``evaluations`` counts loss + gradient calls; the loss-only calls show in the
+    CPU time per evaluation."""
+    from linestyle.embed import EmbedReport
+
+    start = time.perf_counter()
+    time_budget = None
+    x = z0.astype(np.float64).copy()
+    evals = 0
+    best = {"loss": math.inf, "z": z0.copy()}
+
+    def note(z, loss):
+        if loss < best["loss"]:
+            best["loss"], best["z"] = loss, z.astype(np.float32).copy()
+
+    def fun(z):
+        nonlocal evals
+        evals += 1
+        loss, grad = model.embed_loss_and_grad(g, z.astype(np.float32), target, maps)
+        note(z, float(loss))
+        return float(loss), np.asarray(grad, dtype=np.float64).reshape(-1)
+
+    def value(z):
+        loss = float(model.embed_loss(g, z.astype(np.float32), target, maps))
+        note(z, loss)
+        return loss
+
+    fx, gx = fun(x)
+    loss0 = fx
+    curve, stamps, counts = [fx], [time.perf_counter() - start], [evals]
+    pairs: list[tuple[np.ndarray, np.ndarray, float]] = []
+    stopped, it = "steps", 0
+    first = 0.05 * float(np.linalg.norm(x)) / max(float(np.linalg.norm(gx)), 1e-30)
+    while it < int(steps):
+        it += 1
+        q = gx.copy()
+        alphas = []
+        for s_, y_, rho in reversed(pairs):
+            a = rho * (s_ @ q)
+            alphas.append(a)
+            q -= a * y_
+        if pairs:
+            s_, y_, _ = pairs[-1]
+            q *= (s_ @ y_) / (y_ @ y_)
+        else:
+            q *= first
+        for (s_, y_, rho), a in zip(pairs, reversed(alphas), strict=True):
+            q += (a - rho * (y_ @ q)) * s_
+        d = -q
+        slope = float(gx @ d)
+        if slope >= 0:  # not a descent direction: forget the curvature pairs
+            pairs, d = [], -first * gx
+            slope = float(gx @ d)
+        t = 1.0
+        while True:
+            xn = x + t * d
+            fn, gn = fun(xn)
+            if fn <= fx + 1e-4 * t * slope or t < 1e-6:
+                break
+            t *= 0.5
+        if extrapolate and t == 1.0:
+            tb, fb = 1.0, fn
+            while tb < 16.0:
+                fe = value(x + 2.0 * tb * d)
+                if fe >= fb:
+                    break
+                tb, fb = 2.0 * tb, fe
+            if tb > 1.0:
+                xn = x + tb * d
+                fn, gn = fun(xn)
+        s_, y_ = xn - x, gn - gx
+        sy = float(s_ @ y_)
+        if sy > 1e-12 * float(np.linalg.norm(s_) * np.linalg.norm(y_)):
+            pairs.append((s_, y_, 1.0 / sy))
+            del pairs[:-20]
+        change = (fx - fn) / max(abs(fx), 1e-30)
+        if fn < fx:
+            x, fx, gx = xn, fn, gn
+        curve.append(best["loss"])
+        stamps.append(time.perf_counter() - start)
+        counts.append(evals)
+        if time_budget is not None and time.perf_counter() - start > time_budget:
+            stopped = "time budget"
+            break
+        if 0 <= change < tolerance:
+            stopped = "converged"
+            break
+    report = EmbedReport(
+        "armijo-extrapolate" if extrapolate else "armijo",
+        loss0,
+        best["loss"],
+        curve,
+        stamps,
+        counts,
+        evals,
+        time.perf_counter() - start,
+        it,
+        stopped,
+    )
+    return report
 
 
 def before_after_figure(path, seq, model, t, target, z0, z_star) -> None:
@@ -149,6 +291,22 @@ def main(argv=None) -> None:
     p.add_argument("--budget", type=float, default=10.0, help="Interactive budget (s) [10].")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument(
+        "--quiet-ms-per-eval",
+        type=float,
+        default=107.0,
+        help="Quiet-machine cost of one loss + gradient evaluation of the old path (ms) [107, "
+        "measured on 2 idle cores]: converts evaluation counts to quiet-machine seconds.",
+    )
+    p.add_argument(
+        "--candidate-steps",
+        type=int,
+        default=100,
+        help="Iterations of each candidate optimiser [100, about 10 quiet seconds].",
+    )
+    p.add_argument(
+        "--quick", action="store_true", help="Only the old / new side-by-side (no torch, CMA-ES)."
+    )
+    p.add_argument(
         "--figure",
         type=Path,
         default=None,
@@ -173,11 +331,67 @@ def main(argv=None) -> None:
 
     prepared = prepare_drawing(target, training_stroke_width(model.size))
     z0 = model.encode_style(prepared, maps.data)
+    # sessions created before anything is timed (their set-up is no part of an evaluation)
+    g = model.encode_geometry(maps.data)
+    model.embed_loss_and_grad(g, z0.reshape(-1), prepared, maps.data)
+    model.embed_loss(g, z0.reshape(-1), prepared, maps.data)
+    c0 = cpu_seconds()
     ref_z, ref = model.embed(target, maps, steps=300, tolerance=0.0)
+    ref_cpu_ms = 1000 * (cpu_seconds() - c0) / max(ref.evaluations, 1)
     reference = ref.final_loss
     if args.figure is not None:
         before_after_figure(args.figure, seq, model, args.frame, target, z0, ref_z)
     budget = args.budget
+    quiet = args.quiet_ms_per_eval
+    # old and new optimiser side by side, each timed in CPU ms per evaluation in this same run (the
+    # old path is the ratio peer: a shared machine inflates both alike)
+    side = [("shipped: scipy L-BFGS-B", "scipy", ref, ref_cpu_ms)]
+    for label, extrapolate in CANDIDATES:
+        r, cpu_ms = measured(
+            lambda e=extrapolate: armijo_lbfgs(
+                model, g, z0.reshape(-1), prepared, maps.data, args.candidate_steps, e
+            )
+        )
+        side.append((label, r.method, r, cpu_ms))
+    base_cpu = side[0][3]
+    print(
+        f"bundle {bundle} ({model.size[0]}x{model.size[1]}, z {model.z_dim}); shot "
+        f"{args.shot.name} frame {args.frame:g} (20 % of the strokes erased); z0 loss "
+        f"{ref.z0_loss:.5f}; 300-iteration loss of the old path {reference:.5f} "
+        f"({ref.evaluations} evaluations)"
+    )
+    print(
+        f"{'path':<36}{'evals to 1 %':>13}{'CPU ms/eval':>12}{'wall s to 1 %':>14}"
+        f"{f'quiet s ({quiet:g} ms)':>18}{'loss @95 ev':>12}{'loss 300 it':>12}"
+    )
+    summary = []
+    for label, opt, r, cpu_ms in side:
+        n = evaluations_to_converge(r, reference)
+        wall = time_to_converge(r, reference)
+        # the quiet-machine seconds: evaluations x the quiet per-evaluation cost, scaled by this
+        # path's per-evaluation CPU relative to the old path's measured here
+        q = n * quiet / 1000 * (cpu_ms / base_cpu) if n >= 0 else float("nan")
+        at95 = loss_at_evaluations(r, 95)
+        print(
+            f"{label:<36}{n:>13d}{cpu_ms:>12.0f}{wall:>14.1f}{q:>18.1f}{at95:>12.5f}"
+            f"{r.final_loss:>12.5f}"
+        )
+        summary.append(
+            {
+                "path": label,
+                "optimizer": opt,
+                "evaluations_to_converge": n,
+                "cpu_ms_per_eval": cpu_ms,
+                "wall_to_converge": wall,
+                "quiet_seconds_to_converge": q,
+                "loss_at_95_evaluations": at95,
+                "final_loss": r.final_loss,
+                "evaluations": r.evaluations,
+            }
+        )
+    if args.quick:
+        print(json.dumps({"reference": reference, "paths": summary}, default=float))
+        return
     rows = []
     for name, run in [
         ("ORT gradient L-BFGS", lambda: ref),

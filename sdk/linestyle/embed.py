@@ -37,6 +37,9 @@ class EmbedReport:
     final_loss: float
     losses: list[float] = field(default_factory=list)  # best loss after each iteration
     times: list[float] = field(default_factory=list)  # seconds since the start, per entry of losses
+    evaluations_at: list[int] = field(
+        default_factory=list
+    )  # evaluations so far, per entry of losses
     evaluations: int = 0
     seconds: float = 0.0
     iterations: int = 0
@@ -54,6 +57,7 @@ class EmbedReport:
             "final_loss": self.final_loss,
             "losses": list(self.losses),
             "times": list(self.times),
+            "evaluations_at": list(self.evaluations_at),
             "evaluations": self.evaluations,
             "seconds": self.seconds,
             "iterations": self.iterations,
@@ -180,7 +184,7 @@ def embed(
     if method == "stylenet":
         loss0 = float(model.embed_loss(g, z0, target, data))
         took = time.perf_counter() - start
-        return z0, EmbedReport("stylenet", loss0, loss0, [loss0], [took], 1, took)
+        return z0, EmbedReport("stylenet", loss0, loss0, [loss0], [took], [1], 1, took)
     if method == "gradient":
         if not getattr(model, "has_gradient", True):
             log.warning("this bundle has no gradient graph; embedding gradient-free instead")
@@ -213,12 +217,14 @@ def _lbfgs(model, g, z0, target, maps, steps, time_budget, tolerance, start):
     loss0, _ = fun(z0.astype(np.float64))
     curve.append(loss0)
     stamps = [time.perf_counter() - start]
+    counts = [evals]
     stopped = "steps"
 
     def callback(intermediate_result=None):
         nonlocal stopped
         curve.append(best["loss"])
         stamps.append(time.perf_counter() - start)
+        counts.append(evals)
         if time_budget is not None and time.perf_counter() - start > time_budget:
             stopped = "time budget"
             raise StopIteration
@@ -239,6 +245,7 @@ def _lbfgs(model, g, z0, target, maps, steps, time_budget, tolerance, start):
         best["loss"],
         curve,
         stamps,
+        counts,
         evals,
         time.perf_counter() - start,
         int(result.nit),
@@ -276,6 +283,7 @@ def _cma(model, g, z0, target, maps, steps, time_budget, population, seed, start
     best_loss, best_z = loss0, z0.copy()
     curve = [loss0]
     stamps = [time.perf_counter() - start]
+    counts = [evals]
     stopped = "steps"
     gen = 0
     for gen in range(1, int(steps) + 1):
@@ -291,6 +299,7 @@ def _cma(model, g, z0, target, maps, steps, time_budget, population, seed, start
             best_loss, best_z = float(losses[order[0]]), decode(cand[order[0]])
         curve.append(best_loss)
         stamps.append(time.perf_counter() - start)
+        counts.append(evals)
         y_sel = y[order[:mu]]
         y_w = weights @ y_sel
         mean = mean + sigma * y_w
@@ -313,6 +322,7 @@ def _cma(model, g, z0, target, maps, steps, time_budget, population, seed, start
         best_loss,
         curve,
         stamps,
+        counts,
         evals,
         time.perf_counter() - start,
         gen,
