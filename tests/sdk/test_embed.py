@@ -54,6 +54,10 @@ def test_gradient_embedding_beats_stylenet_on_edited_unseen_frames(seq, model):
     assert report.method == "gradient" and report.evaluations > 1
     assert report.final_loss <= report.z0_loss * 0.75, report  # ≥ 25 % lower than StyleNet's z0
     assert len(report.losses) == len(report.times) and report.losses[-1] == report.final_loss
+    # evaluations counted per iteration (what bench_embed's evaluations-to-1 % reads)
+    counts = report.evaluations_at
+    assert len(counts) == len(report.losses) and counts[0] == 1
+    assert all(b >= a for a, b in zip(counts, counts[1:])) and counts[-1] == report.evaluations
     # the code carries the style to nearby frames better than z0 does
     z0 = model.encode_style(prepare_drawing(target, 1.0), maps.data)
     better = 0
@@ -74,6 +78,8 @@ def test_gradient_free_fallback_improves_on_z0(seq, model):
     z, report = model.embed(target, maps, method="gradient-free", steps=8, seed=0)
     assert report.method == "gradient-free"
     assert report.final_loss < report.z0_loss and z.shape == (model.z_dim,)
+    assert len(report.evaluations_at) == len(report.losses)
+    assert report.evaluations_at[-1] == report.evaluations
     _, grad_report = model.embed(target, maps, steps=8)
     print(
         f"gradient-free {report.final_loss:.4f} ({report.evaluations} evals) vs "
