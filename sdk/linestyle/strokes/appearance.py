@@ -114,14 +114,15 @@ def _dense(stroke: Stroke, step: float = 1.0):
 
 
 def ink_threshold(drawing: np.ndarray) -> float:
-    """The vectorisation threshold of a generated drawing: half its typical line ink (the 90th
-    percentile of pixels above 0.1), between 0.2 and 0.5. A model's drawing is often grey (ink
-    0.4–0.6 along whole lines): a fixed ½ breaks those lines into fragments."""
+    """The vectorisation threshold of a generated drawing: ½, lowered smoothly (× (q/0.6)²) for a
+    faint drawing whose typical line ink q (the 90th percentile of pixels above 0.1) is under
+    0.6, down to 0.2. A model's drawing can be grey along whole lines: a fixed ½ breaks them into
+    fragments (a crisp drawing keeps ½: lower, nearby lines merge at junctions)."""
     d = np.asarray(drawing, dtype=np.float32)
     v = d[d > 0.1]
     if v.size < 16:
         return 0.5
-    return float(np.clip(0.5 * np.quantile(v, 0.9), 0.2, 0.5))
+    return float(np.clip(0.5 * min(1.0, float(np.quantile(v, 0.9)) / 0.6) ** 2, 0.2, 0.5))
 
 
 def orient(strokes: Sequence[Stroke], direction) -> list[Stroke]:
