@@ -49,6 +49,40 @@ def _classify(img: np.ndarray, styles: np.ndarray) -> int:
     return int(np.argmin([chamfer(img, s) for s in styles]))
 
 
+class TorchModel:
+    """The few ``Model`` methods used here, on a training checkpoint's torch networks (noise const,
+    as exported)."""
+
+    def __init__(self, checkpoint, threads: int = 1):
+        import torch
+        from linestyle_export.checkpoint import load_checkpoint
+
+        torch.set_num_threads(threads)
+        self.torch = torch
+        self.config, self.nets = load_checkpoint(checkpoint)
+        self.nets.generator.set_noise_mode("const")
+        self.path = Path(checkpoint)
+        self.size = (self.config.resolution, self.config.resolution)
+
+    def _t(self, a, dims):
+        a = np.asarray(a, np.float32)
+        while a.ndim < dims:
+            a = a[None]
+        return self.torch.from_numpy(np.ascontiguousarray(a))
+
+    def encode_geometry(self, maps):
+        with self.torch.no_grad():
+            return self.nets.geonet(self._t(maps, 4)).numpy()
+
+    def encode_style(self, drawing, maps):
+        with self.torch.no_grad():
+            return self.nets.stylenet(self._t(drawing, 4), self._t(maps, 4)).numpy()
+
+    def generate(self, g, z, maps):
+        with self.torch.no_grad():
+            return self.nets.generator(self._t(g, 4), self._t(z, 2), self._t(maps, 4)).numpy()
+
+
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("data")
@@ -58,16 +92,23 @@ def main(argv=None) -> None:
     p.add_argument("--steps", type=int, default=10)
     p.add_argument("--json", default=None)
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument(
+        "--checkpoint",
+        default=None,
+        help="evaluate a training checkpoint in torch instead of a bundle (no --embed-frames)",
+    )
     args = p.parse_args(argv)
 
     import linestyle as ls
     from linestyle.dataset import open as open_dataset
 
-    model = (
-        ls.load_model(args.model, threads=args.threads)
-        if args.model
-        else ls.load_model(threads=args.threads)
-    )
+    if args.checkpoint:
+        model = TorchModel(args.checkpoint, args.threads)
+        args.embed_frames = 0
+    elif args.model:
+        model = ls.load_model(args.model, threads=args.threads)
+    else:
+        model = ls.load_model(threads=args.threads)
     data = open_dataset(args.data)
     shots = data.shots
     per_shot = max(1, args.frames // len(shots))
