@@ -57,11 +57,15 @@ log = logging.getLogger(__name__)
 )
 @click.option("--style", default=None, metavar="PRESET",
               help="Bundle preset for frames before the first keyframe.")  # fmt: skip
+@click.option("--size", default=None, metavar="N|WxH",
+              help="Resolution of the drawings (default: the sidecar's, else the model's).")  # fmt: skip
+@click.option("--stroke-style", "stroke_style", default=None, metavar="NAME",
+              help="Stroke style of exports (default: the sidecar's, else the raw drawing).")  # fmt: skip
 @renderer_option
 @click.option("--threads", default=0, type=THREADS, help="ONNX Runtime threads (0: all cores).")
 def studio_command(
     stage, model_path, camera, port, host, allow_hosts, output, no_browser, budget, style,
-    renderer, threads, subdivide="auto",
+    renderer, threads, size=None, stroke_style=None, subdivide="auto",
 ):  # fmt: skip
     """Open STAGE in the studio: draw keyframes over a shading reference and watch the shot update.
 
@@ -85,11 +89,18 @@ def studio_command(
     from ..stage import open_stage
     from ..studio.app import create_app
     from ..studio.security import LOOPBACK_HOSTS
+    from . import parse_size_option
     from ._settings import shot_settings
 
+    size = parse_size_option(size) if size else None
+
+    # flag > sidecar > default for model, camera, resolution, stroke style, interpolation and
+    # extrapolation (cli/_settings.py, as render does); a missing sidecar model exits 2 before the
+    # stage is opened. create_app resolves the rest with the same helper.
+    chosen = shot_settings(stage, model=model_path, camera=camera, size=size,
+                           stroke_style=stroke_style)  # fmt: skip
     seq = open_stage(stage, camera=camera, subdivide=subdivide)
-    # flag > sidecar (lineStyle:model) > the bundled default; a missing sidecar model exits 2
-    model = shot_settings(stage, model=model_path).load_model(threads=threads or None)
+    model = chosen.load_model(threads=threads or None)
     out = output or Path.cwd() / f"{Path(stage).name.split('.')[0]}-studio"
     # Bind and listen now, on the socket the server will serve: the URL is printed only once a
     # client can connect, and port 0 resolves to the port actually held (Host / Origin checks use it).
@@ -114,6 +125,9 @@ def studio_command(
         embed_budget=budget,
         style=style,
         renderer=renderer,
+        size=size,
+        stroke_style=stroke_style,
+        camera=camera,
     )
     shown = "127.0.0.1" if host in ("0.0.0.0", "::") else host
     shown = f"[{shown}]" if ":" in shown else shown

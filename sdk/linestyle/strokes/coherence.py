@@ -52,6 +52,10 @@ __all__ = [
 ]
 
 
+#: ``linestyle render --stroke-reset`` default: stroke identity restarts every N drawn frames
+DEFAULT_STROKE_RESET = 48
+
+
 def anchor_times(
     drawn: Sequence[float], keyframe_times: Sequence[float] = (), every: int = 0
 ) -> list[float]:

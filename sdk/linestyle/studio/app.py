@@ -113,6 +113,9 @@ def create_app(
     style: str | None = None,
     renderer: str = "auto",
     warm: bool = True,
+    size: tuple[int, int] | None = None,
+    stroke_style: str | None = None,
+    camera: str | None = None,
 ):
     """The studio app for one shot and one model.
 
@@ -128,6 +131,11 @@ def create_app(
     embed_budget, embed_steps : L-BFGS refinement time budget (s) and iterations per keyframe.
     style : bundle preset for frames before the first keyframe (default: the bundle's default).
     warm : draw every frame in the background at start-up.
+    size, stroke_style, camera : the shot's settings; None: the sidecar's (``lineStyle:resolution``,
+        ``lineStyle:strokeStyle``, ``lineStyle:camera``), else the model's resolution, raw drawings
+        and the stage's camera order. The model, interpolation and extrapolation are read from the
+        sidecar the same way (:func:`linestyle.cli._settings.shot_settings`, as ``render`` does); a
+        sidecar naming a missing model bundle raises BundleError.
 
     The app's ``state`` holds ``session`` (:class:`StudioSession`), ``token`` and ``config``.
     """
@@ -137,14 +145,22 @@ def create_app(
     from starlette.responses import HTMLResponse, Response, StreamingResponse
     from starlette.routing import Route
 
+    from ..cli._settings import shot_settings
+
     if not hasattr(stage, "time_codes"):
         from ..stage import open_stage
 
-        stage = open_stage(stage)
-    if model is None or isinstance(model, (str, os.PathLike)):
-        from ..model import load_model
-
-        model = load_model(model)
+        stage = open_stage(stage, camera=camera)  # the camera order: flag > sidecar > stage
+    # flag > sidecar > default, with the same helper as render and embed
+    flag_model = None if model is None or isinstance(model, (str, os.PathLike)) else model
+    chosen = shot_settings(
+        stage.path,
+        model=model if flag_model is None else flag_model.path,
+        camera=camera,
+        size=size,
+        stroke_style=stroke_style,
+    )
+    model = flag_model or chosen.load_model()
     config = SecurityConfig(
         token=token or new_token(),
         port=port,
@@ -163,6 +179,10 @@ def create_app(
         renderer=renderer,
         security=config,
         warm=warm,
+        size=chosen.size,
+        stroke_style=chosen.stroke_style,
+        extrapolate=chosen.extrapolate,
+        ease=chosen.ease,
     )
 
     def frame_of(request: Request) -> float:
@@ -181,7 +201,8 @@ def create_app(
                 "first": session.times[0],
                 "last": session.times[-1],
                 "fps": stage.fps,
-                "resolution": list(session.size),
+                "resolution": list(session.size),  # the drawings the page shows and uploads
+                "delivery_resolution": list(session.delivery_size),  # exports and saves
                 "camera": getattr(stage, "camera_path", None),
                 "keyframes": session.keyframe_list(),
                 "line_sets": session.line_set_names,
@@ -189,6 +210,9 @@ def create_app(
                 "presets": sorted(model.presets),
                 "default_preset": session.style_name,
                 "stroke_styles": list(styles),
+                "stroke_style": session.stroke_style,
+                "interpolation": "ease" if session.ease else "linear",
+                "extrapolation": session.extrapolate,
                 "channels": list(model.channels),
                 "npr_label": {"default": DEFAULT_LABEL, "pattern": "sc{0-3}-rv{0-3}-ar{0-3}"},
                 "model": {

@@ -185,6 +185,10 @@ class StudioSession:
         renderer: str = "auto",
         security: SecurityConfig | None = None,
         warm: bool = True,
+        size: tuple[int, int] | None = None,
+        stroke_style: str | None = None,
+        extrapolate: str | None = None,
+        ease: bool | None = None,
     ):
         from ..render import GeometryCache, preset_code
 
@@ -194,7 +198,17 @@ class StudioSession:
         self.embed_budget = float(embed_budget)
         self.embed_steps = int(embed_steps)
         self.renderer = renderer
+        # The shot's settings (create_app resolves them: argument > sidecar > model/default).
+        # The studio draws and embeds at the model's resolution; exports and saves use the shot's
+        # (delivery) resolution, drawn as ``linestyle render`` draws it.
         self.size = tuple(model.size)
+        self.delivery_size = tuple(int(v) for v in size) if size else self.size
+        # the exports' stroke style when the page names none ("keyframe"/"as-generated": raw)
+        self.stroke_style = (
+            None if stroke_style in (None, "", "keyframe", "as-generated") else stroke_style
+        )
+        self.extrapolate = extrapolate or "hold"
+        self.ease = bool(ease)
         self.security = security or SecurityConfig(token="")
         self.times: list[float] = [float(t) for t in seq.time_codes]
         self._index = {t: i for i, t in enumerate(self.times)}
@@ -269,7 +283,7 @@ class StudioSession:
         from ..keyframes import Keyframes
 
         with self.lock:
-            keys = Keyframes(z_dim=self.model.z_dim)
+            keys = Keyframes(z_dim=self.model.z_dim, extrapolate=self.extrapolate, ease=self.ease)
             for rec in sorted(self.records.values(), key=lambda r: r.time):
                 if rec.code is not None:
                     keys.add(
@@ -1124,7 +1138,7 @@ class StudioSession:
         # One writer per sidecar at a time (two studio requests, or the CLI): the drawings and the
         # sidecar that names them are written together.
         with sidecar_lock(self.seq.path):
-            keys = Keyframes(z_dim=self.model.z_dim)
+            keys = Keyframes(z_dim=self.model.z_dim, extrapolate=self.extrapolate, ease=self.ease)
             skipped, unrefined = [], []
             with self.lock:  # every line set's keyframes (the active set's are in self.records)
                 by_set = {**self._set_records, self.active_set: self.records}
@@ -1159,7 +1173,7 @@ class StudioSession:
                 self.seq.path,
                 keys,
                 model=str(Path(self.model.path).resolve()),
-                size=self.size,
+                size=self.delivery_size,
                 camera=getattr(self.seq, "camera_path", None) or None,
                 z_dim=self.model.z_dim,
             )
@@ -1180,6 +1194,10 @@ class StudioSession:
     def export(self, kind: str, stroke_style: str | None = None):
         if kind not in EXPORT_KINDS:
             raise StudioHTTPError(400, f"export kind {str(kind)[:20]!r}: choose png, gif or svg")
+        if stroke_style is None:
+            stroke_style = self.stroke_style  # the sidecar's lineStyle:strokeStyle, if any
+        elif stroke_style in ("keyframe", "as-generated"):
+            stroke_style = None  # explicitly raw
         if stroke_style is not None:
             self.check_stroke_style(stroke_style)
         return self.jobs.submit(
@@ -1214,7 +1232,10 @@ class StudioSession:
         from ..imaging import write_drawing
         from ..render import frame_filename
 
-        drawings = self._current_drawings(ctx)
+        if self.delivery_size != self.size:
+            drawings = self._delivered_drawings(ctx)
+        else:
+            drawings = self._current_drawings(ctx)
         stamp = time.strftime("%Y%m%d-%H%M%S")
         stem = Path(str(self.seq.path)).name.split(".")[0] or "shot"
         name = f"{stem}-{stamp}-{kind}" + (f"-{stroke_style}" if stroke_style else "")
@@ -1250,6 +1271,24 @@ class StudioSession:
             "frames": len(self.times),
         }
 
+    def _delivered_drawings(self, ctx: JobContext) -> list[np.ndarray]:
+        """Every frame at the delivery resolution, drawn by :func:`linestyle.render.render` (the
+        same pixels ``linestyle render --size`` writes for these keyframes)."""
+        from ..keyframes import Keyframes
+        from ..render import render
+
+        keys = self.keyframes()
+        if not len(keys):
+            keys = Keyframes({self.times[0]: self.default_code}, z_dim=self.model.z_dim)
+        out = []
+        for i, (_, d) in enumerate(
+            render(self.seq, self.model, keys, size=self.delivery_size, renderer=self.renderer)
+        ):
+            ctx.check()
+            out.append(np.asarray(d, np.float32))
+            ctx.progress(0.3 * (i + 1) / len(self.times), "drawing")
+        return out
+
     def _strokes(self, ctx, frames, style, svg_dir):
         """Vectorise every frame (:mod:`linestyle.strokes`), restyle into ``style`` (None: keep the
         generated look), write SVGs to ``svg_dir``; returns the frames to write as rasters."""
@@ -1257,7 +1296,15 @@ class StudioSession:
             from ..strokes.pipeline import RenderStrokes
         except ImportError as exc:  # pragma: no cover - the strokes module ships with the SDK
             raise StudioHTTPError(501, f"stroke export is unavailable ({exc})") from None
-        strokes = RenderStrokes(self.seq, self.size, style, svg_dir, None, False, self.renderer)
+        from ..strokes.coherence import DEFAULT_STROKE_RESET, anchor_times
+
+        # stroke identity restarts where render's does (keyframes, every DEFAULT_STROKE_RESET
+        # frames), so an export's strokes are render's for the same keyframes
+        anchors = anchor_times(self.times, self.keyframes().times, DEFAULT_STROKE_RESET)
+        size = self.delivery_size
+        strokes = RenderStrokes(
+            self.seq, size, style, svg_dir, None, False, self.renderer, anchors=anchors
+        )
         out = []
         try:
             for i, (t, d) in enumerate(strokes.wrap(iter(frames))):

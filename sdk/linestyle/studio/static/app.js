@@ -813,7 +813,8 @@ async function startFromFrame() {
 async function exportShot(kind) {
   const style = $("stroke-style").value || null;
   try {
-    const res = await api.exportShot(kind, style);
+    // "as generated" is asked for by name: the server's default is the sidecar's stroke style
+    const res = await api.exportShot(kind, style || "keyframe");
     message(`export ${kind}${style ? ` (${style})` : ""} started`);
     state.exports.unshift(res.job);
     renderExports();
@@ -1198,6 +1199,7 @@ async function main() {
   const styles = shot.stroke_styles || [];
   if (styles.length) {
     for (const s of styles) $("stroke-style").append(new Option(s, s));
+    if (styles.includes(shot.stroke_style)) $("stroke-style").value = shot.stroke_style; // the sidecar's
     $("stroke-style-box").hidden = false;
   }
   // Line sets: pick the set you draw for; the server draws the others faded.
