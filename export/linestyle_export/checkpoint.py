@@ -108,9 +108,11 @@ def save_checkpoint(
                 os.fsync(fd)
             finally:
                 os.close(fd)
-    except OSError as exc:
+    except (OSError, OutputError) as exc:
+        # atomic_write already turns OSError into a one-line OutputError; say what survives.
+        reason = getattr(exc, "strerror", None) or str(exc).split("(", 1)[-1].split(")", 1)[0]
         raise OutputError(
-            f"{path}: cannot write checkpoint ({exc.strerror or exc}); the previous checkpoint "
+            f"{path}: cannot write checkpoint ({reason}); the previous checkpoint "
             "is kept — free disk space or choose another output"
         ) from None
     return path
