@@ -286,9 +286,10 @@ def test_schedules(tiny):
     assert not discriminator_active(lite, 0) and discriminator_active(lite, lite.adv_start)
     assert loss_weights(lite, 0)["adv"] == 0.0
     paper = get_config("paper")
-    # the paper's own terms carry equal weights; the cross-frame triplet (issue 22, not in the paper) is off
+    # the paper's own terms carry equal weights; the issue-22 triplets (not in the paper) are off
     paper_weights = loss_weights(paper, 0)
     assert paper_weights.pop("triplet") == 0.0
+    assert paper_weights.pop("code_triplet") == 0.0
     assert paper_weights == {k: 1.0 for k in paper_weights}
 
 

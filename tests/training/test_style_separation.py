@@ -17,7 +17,11 @@ from linestyle_training.data.torch_dataset import (  # noqa: E402
     style_index,
     style_name,
 )
-from linestyle_training.losses import balanced_bce_loss, style_triplet_loss  # noqa: E402
+from linestyle_training.losses import (  # noqa: E402
+    balanced_bce_loss,
+    code_triplet_loss,
+    style_triplet_loss,
+)
 
 
 def _line(h=32, w=32, row=None, col=None):
@@ -44,6 +48,39 @@ def test_triplet_is_zero_at_the_positive_and_largest_at_the_negative():
     assert float(g[4:-4, 20].sum()) < 0  # raising the interior line of x lowers the loss
     # identical drawings carry no triplet
     assert float(style_triplet_loss(pos.clone(), pos, pos.clone())) == 0.0
+
+
+def test_code_triplet_separates_styles_not_frames():
+    g = torch.Generator().manual_seed(0)
+    style_x, style_y, frame = (torch.randn(2, 16, generator=g) for _ in range(3))
+    # a StyleNet that encodes the frame: x at frame b is farther from x at frame a than y at a
+    frame_coded = code_triplet_loss(
+        frame + 0.1 * style_x,
+        -frame + 0.1 * style_x,
+        frame + 0.1 * style_y,
+        torch.cat([frame, -frame]),
+        margin=0.25,
+    )
+    # one that encodes the style: met with zero loss
+    style_coded = code_triplet_loss(
+        style_x + 0.1 * frame,
+        style_x - 0.1 * frame,
+        style_y + 0.1 * frame,
+        torch.cat([style_x, style_y]),
+        margin=0.25,
+    )
+    assert float(frame_coded) > 1.0
+    assert float(style_coded) == 0.0
+    # shrinking every code does not lower it (relative to the batch spread)
+    a, p, n = style_x, style_y, style_x + 0.05 * frame
+    codes = torch.cat([a, p, n])
+    big = code_triplet_loss(a, p, n, codes)
+    small = code_triplet_loss(0.01 * a, 0.01 * p, 0.01 * n, 0.01 * codes)
+    assert float(big) == pytest.approx(float(small), rel=1e-4)
+    # the gradient pulls the positive towards the anchor
+    pos = p.clone().requires_grad_(True)
+    code_triplet_loss(a, pos, n, codes).backward()
+    assert float((pos - 1e-2 * pos.grad - a).square().sum() - (p - a).square().sum()) < 0
 
 
 def test_family_balance_makes_a_thin_family_count_like_the_contours():

@@ -136,6 +136,10 @@ class Config:
     triplet_kernels: tuple[int, ...] = (1, 5, 9)
     # (c) ink pixels of each line family weighted so every family present counts equally
     family_balance: bool = False
+    # (d) StyleNet separates styles: the code of x at another frame must be nearer the code of x
+    #     at this frame than the code of y at this frame, by code_margin * the batch's code spread
+    w_code_triplet: float = 0.0
+    code_margin: float = 0.25
     family_weight_max: float = 8.0
     # (e) probability that a training pair uses a style composed from the NPR layers (contours plus
     #     any subset of suggestive / ridges+valleys / apparent at any level; needs --keep-layers

@@ -364,12 +364,36 @@ def loss_weights(config: Config, step: int) -> dict[str, float]:
         "stroke": config.w_stroke,
         "adv": config.w_adv if discriminator_active(config, step) else 0.0,
         "triplet": config.w_triplet,
+        "code_triplet": config.w_code_triplet,
     }
 
 
 def discriminator_active(config: Config, step: int) -> bool:
     """Whether the adversarial game (G's adv term and the D step) runs at ``step``."""
     return config.w_adv > 0 and step >= config.adv_start
+
+
+def code_triplet_loss(
+    z_anchor: torch.Tensor,
+    z_positive: torch.Tensor,
+    z_negative: torch.Tensor,
+    codes: torch.Tensor,
+    margin: float = 0.25,
+    eps: float = 1e-8,
+) -> torch.Tensor:
+    """Issue 22 (d): StyleNet separates styles. ``z_positive`` (the same style at another frame)
+    must be nearer ``z_anchor`` than ``z_negative`` (another style at the anchor's frame) is, by
+    ``margin`` times the spread of the batch's ``codes``::
+
+        relu(d(z_a, z_+) - d(z_a, z_-) + margin s) / s,   d = mean((u - v)^2),  s = 2 mean var(codes)
+
+    The negative shares the anchor's geometry, so the only way to meet it is a code that carries
+    the style and not the frame; relative to the spread, it cannot be met by shrinking all codes.
+    """
+    spread = 2.0 * codes.var(dim=0, unbiased=False).mean() + eps
+    pos = (z_anchor - z_positive).square().mean(dim=1)
+    neg = (z_anchor - z_negative).square().mean(dim=1)
+    return (F.relu(pos - neg + margin * spread) / spread).mean()
 
 
 def _check_batch(batch, need_second: bool) -> None:
@@ -461,6 +485,11 @@ def generator_losses(
                     config.triplet_kernels,
                 )
             )
+        )
+    if w["code_triplet"] > 0 and second:
+        # anchor z_a = E_S(I_{a,x}); positive z_1 = E_S(I_{b,x}); negative z_2 = E_S(I_{a,y})
+        out["code_triplet"] = w["code_triplet"] * code_triplet_loss(
+            z_a, z_1, z_2, codes, config.code_margin
         )
     if not w["intrinsic"]:
         out["intrinsic"] = zero
