@@ -34,9 +34,17 @@ def main(argv=None) -> None:
     p.add_argument("--steps", type=int, default=50, help="L-BFGS iterations (Model.embed default)")
     p.add_argument("--spot", default=str(ROOT / "examples" / "shots" / "spot_turntable.usdc"))
     p.add_argument("--t0", default="0,16,32")
+    p.add_argument(
+        "--code-prior",
+        type=float,
+        default=None,
+        help="Model.embed's code-manifold prior weight (default: the bundle's own setting)",
+    )
     args = p.parse_args(argv)
     t0 = tuple(float(v) for v in args.t0.split(","))
-    options = StyleAccuracyOptions(steps=args.steps, spot_t0=t0, procedural_t0=t0)
+    options = StyleAccuracyOptions(
+        steps=args.steps, spot_t0=t0, procedural_t0=t0, code_prior=args.code_prior
+    )
     runs = {"model": args.model} if args.peer is None else {"model": args.model, "peer": args.peer}
     results = {}
     for name, bundle in runs.items():

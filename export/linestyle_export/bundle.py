@@ -283,6 +283,7 @@ def export_bundle(
     check: bool = True,  # parity of every graph against torch (raises on failure)
     optimize: bool = True,  # onnxscript's optimiser on every graph (smaller files, slower export)
     seed: int = 0,
+    code_prior: float | None = None,  # Model.embed's default code-manifold prior (issue 22 (b))
 ) -> Path:
     """Export ``networks`` (a ``Networks`` module of ``config``) as a bundle at ``out``.
 
@@ -465,6 +466,7 @@ def _manifest(
             "loss": "sum_k mean|GauSm_k(target) - GauSm_k(G(g; z))| (supp. eq. 1, mean over pixels)",
             "pyramid_kernels": list(config.pyramid_kernels),
             "gradient": "embed_grad" in specs,
+            **({"code_prior": float(code_prior)} if code_prior else {}),
         },
         "graphs": graphs_info,
         "weights": {"file": WEIGHTS_FILE, **sharing},

@@ -53,6 +53,13 @@ EXPORT_MODULES = ("torch", "onnx", "onnxscript")
     is_flag=True,
     help="Skip embed_loss.onnx / embed_grad.onnx (embedding becomes gradient-free).",
 )
+@click.option(
+    "--code-prior",
+    type=click.FloatRange(min=0.0),
+    default=None,
+    help="Default weight of the embedding's code-manifold prior, recorded in the manifest "
+    "(Model.embed's code_prior; 0/absent: off).",
+)
 @click.option("--no-check", is_flag=True, help="Skip the parity check against torch.")
 @click.option("-q", "--quiet", is_flag=True, help="Only errors.")
 def main(
@@ -63,6 +70,7 @@ def main(
     pca_codes: Path | None,
     noise: str,
     no_gradient: bool,
+    code_prior: float | None,
     no_check: bool,
     quiet: bool,
 ) -> None:
@@ -119,6 +127,7 @@ def main(
             noise_mode=noise,
             gradient=not no_gradient,
             check=not no_check,
+            code_prior=code_prior,
         )
         if not quiet:
             from linestyle.model import load_model

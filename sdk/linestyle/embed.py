@@ -25,7 +25,15 @@ from .errors import DrawingError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["EmbedReport", "embed", "prepare_drawing", "stroke_width", "training_stroke_width"]
+__all__ = [
+    "CodePrior",
+    "EmbedReport",
+    "embed",
+    "prior_components",
+    "prepare_drawing",
+    "stroke_width",
+    "training_stroke_width",
+]
 
 
 @dataclass
@@ -150,6 +158,7 @@ def embed(
     tolerance: float = 1e-5,
     population: int | None = None,
     seed: int = 0,
+    code_prior: float | None = None,
 ) -> tuple[np.ndarray, EmbedReport]:
     """Embed ``drawing`` (H,W, ink = 1) drawn over ``maps`` (GeometryMaps or (6,H,W)) into z.
 
@@ -161,6 +170,13 @@ def embed(
     steps : maximum iterations (L-BFGS) or generations (CMA-ES).
     time_budget : seconds; the best code so far is returned when it runs out.
     tolerance : relative loss change below which L-BFGS stops.
+    code_prior : weight of the code-manifold prior during L-BFGS (issue 22 (b)): the loss gains
+        ``code_prior · L(z0) · off(z)``, where ``off(z)`` is the mean square of the part of the
+        normalised code outside the span of the bundle's PCA of training codes (0 on that
+        subspace). It keeps the optimised code where StyleNet puts styles, so what it changes
+        carries to other frames, instead of fitting the keyframe's pixels with directions G only
+        uses at that frame. ``None``: the bundle's own setting (manifest ``embedding.code_prior``),
+        else 0 (off). Needs the bundle's PCA.
     """
     data = maps.data if hasattr(maps, "data") else np.asarray(maps, dtype=np.float32)
     width, height = model.size
@@ -190,7 +206,8 @@ def embed(
             log.warning("this bundle has no gradient graph; embedding gradient-free instead")
             method = "gradient-free"
         else:
-            return _lbfgs(model, g, z0, target, data, steps, time_budget, tolerance, start)
+            prior = _code_prior(model, code_prior)
+            return _lbfgs(model, g, z0, target, data, steps, time_budget, tolerance, start, prior)
     if method == "gradient-free":
         return _cma(model, g, z0, target, data, steps, time_budget, population, seed, start)
     raise ValueError(
@@ -198,21 +215,81 @@ def embed(
     )
 
 
-def _lbfgs(model, g, z0, target, maps, steps, time_budget, tolerance, start):
+class CodePrior:
+    """``off(z) = mean((I - B Bᵀ)(ẑ - μ))²`` with ẑ = z / rms(z) (G reads only the direction of z)
+    and B the orthonormal PCA axes of the bundle's training codes; :meth:`value_and_grad` gives it
+    and its gradient with respect to the raw z."""
+
+    def __init__(self, mean: np.ndarray, components: np.ndarray, weight: float):
+        self.mean = np.asarray(mean, np.float64).reshape(-1)
+        self.basis = np.asarray(components, np.float64).reshape(-1, self.mean.size)  # (K, d)
+        self.weight = float(weight)
+
+    def value_and_grad(self, z: np.ndarray) -> tuple[float, np.ndarray]:
+        z = np.asarray(z, np.float64).reshape(-1)
+        d = z.size
+        rms = math.sqrt(float(z @ z) / d) + 1e-12
+        zh = z / rms
+        v = zh - self.mean
+        r = v - self.basis.T @ (self.basis @ v)  # the part off the subspace
+        value = float(r @ r) / d
+        g_zh = (2.0 / d) * (
+            r - self.basis.T @ (self.basis @ r)
+        )  # projector is symmetric, idempotent
+        grad = (g_zh - zh * (float(zh @ g_zh) / d)) / rms  # through ẑ = z / rms(z)
+        return value, grad
+
+
+def _code_prior(model, weight: float | None) -> CodePrior | None:
+    settings = getattr(model, "embedding_settings", {})
+    if weight is None:
+        weight = float(settings.get("code_prior", 0.0) or 0.0)
+    if weight <= 0:
+        return None
+    pca = getattr(model, "pca", None)
+    if pca is None or not len(pca.components):
+        log.warning("bundle has no PCA of training codes; embedding without the code prior")
+        return None
+    return CodePrior(
+        pca.mean,
+        pca.components[: prior_components(pca.variance, settings.get("code_prior_variance", 0.99))],
+        weight,
+    )
+
+
+def prior_components(variance, share: float = 0.99) -> int:
+    """How many leading PCA axes explain ``share`` of the training codes' variance (at least 1)."""
+    v = np.maximum(np.asarray(variance, np.float64).reshape(-1), 0.0)
+    if not v.size or v.sum() <= 0:
+        return max(1, v.size)
+    return int(min(v.size, np.searchsorted(np.cumsum(v) / v.sum(), float(share)) + 1))
+
+
+def _lbfgs(model, g, z0, target, maps, steps, time_budget, tolerance, start, prior=None):
     from scipy.optimize import minimize
 
     evals = 0
-    best = {"loss": math.inf, "z": z0.copy()}
+    best = {"loss": math.inf, "z": z0.copy(), "objective": math.inf}
     curve: list[float] = []
+    scale = 0.0  # prior weight × L(z0), set at the first evaluation
 
     def fun(z):
-        nonlocal evals
+        nonlocal evals, scale
         evals += 1
         loss, grad = model.embed_loss_and_grad(g, z.astype(np.float32), target, maps)
         loss = float(loss)
-        if loss < best["loss"]:
-            best["loss"], best["z"] = loss, z.astype(np.float32).copy()
-        return loss, np.asarray(grad, dtype=np.float64).reshape(-1)
+        grad = np.asarray(grad, dtype=np.float64).reshape(-1)
+        objective = loss
+        if prior is not None:
+            if evals == 1:
+                scale = prior.weight * max(loss, 1e-12)
+            p_value, p_grad = prior.value_and_grad(z)
+            objective = loss + scale * p_value
+            grad = grad + scale * p_grad
+        if objective < best["objective"]:
+            best["objective"], best["loss"] = objective, loss
+            best["z"] = z.astype(np.float32).copy()
+        return objective, grad
 
     loss0, _ = fun(z0.astype(np.float64))
     curve.append(loss0)

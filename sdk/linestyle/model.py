@@ -127,6 +127,12 @@ class Model:
         return dict(self.manifest.get("normalisation", {}))
 
     @property
+    def embedding_settings(self) -> dict:
+        """The manifest's ``embedding`` table (loss, pyramid kernels, optional ``code_prior``)."""
+        table = self.manifest.get("embedding", {})
+        return dict(table) if isinstance(table, dict) else {}
+
+    @property
     def channels(self) -> list[str]:
         return list(self.manifest.get("channels", []))
 

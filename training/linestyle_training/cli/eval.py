@@ -104,6 +104,12 @@ from linestyle.cli import output_option
 @click.option(
     "--no-procedural", is_flag=True, help="Style accuracy: skip the procedural deforming shot."
 )
+@click.option(
+    "--code-prior",
+    type=float,
+    default=None,
+    help="Style accuracy: weight of Model.embed's code-manifold prior (default: the bundle's).",
+)
 def eval_command(
     run,
     data,
@@ -126,6 +132,7 @@ def eval_command(
     deltas,
     t0s,
     no_procedural,
+    code_prior,
 ):
     """Evaluate RUN (a run folder: best.pt, else the latest; or a .pt) on dataset DATA.
 
@@ -141,7 +148,7 @@ def eval_command(
           --stage examples/shots/spot_turntable.usdc
     """
     if style_accuracy:
-        _style_accuracy(run, out, stage, steps, deltas, t0s, no_procedural, renderer)
+        _style_accuracy(run, out, stage, steps, deltas, t0s, no_procedural, renderer, code_prior)
         return
     if not data:
         raise click.UsageError("DATA is required (a dataset folder) unless --style-accuracy")
@@ -222,7 +229,9 @@ def _ints(text: str, what: str) -> tuple:
         raise click.BadParameter(f"{what}: comma-separated numbers, got {text!r}") from None
 
 
-def _style_accuracy(run, out, stage, steps, deltas, t0s, no_procedural, renderer) -> None:
+def _style_accuracy(
+    run, out, stage, steps, deltas, t0s, no_procedural, renderer, code_prior=None
+) -> None:
     from linestyle.cli import quiet
     from linestyle.errors import BundleError
     from linestyle_export.checkpoint import is_bundle
@@ -250,6 +259,7 @@ def _style_accuracy(run, out, stage, steps, deltas, t0s, no_procedural, renderer
         spot_t0=ts,
         procedural_t0=ts,
         renderer=renderer,
+        code_prior=code_prior,
     )
     say = (lambda msg: None) if quiet() else (lambda msg: click.echo(msg, err=True))
     results = run_style_accuracy(

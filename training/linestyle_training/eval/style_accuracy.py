@@ -65,6 +65,7 @@ class StyleAccuracyOptions:
     procedural_frames: int = 48
     tolerance_px: float = 2.0
     renderer: str = "auto"
+    code_prior: float | None = None  # Model.embed's code-manifold prior (None: the bundle's own)
     sheet: bool = True
     extra: dict = field(default_factory=dict)
 
@@ -190,7 +191,9 @@ def evaluate_shot(
         for i in range(n):
             key = styles[t0][i]
             started = time.perf_counter()
-            z, report = model.embed(key, maps[t0], steps=options.steps)
+            z, report = model.embed(
+                key, maps[t0], steps=options.steps, code_prior=options.code_prior
+            )
             embed_seconds.append(time.perf_counter() - started)
             z0 = np.asarray(model.encode_style(key, maps[t0]), np.float32).reshape(-1)
             progress(
