@@ -383,6 +383,8 @@ def export_bundle(
             sharing,
             noise_mode,
         )
+        if code_prior:
+            manifest["embedding"]["code_prior"] = float(code_prior)
         manifest["files"] = {
             p.name: _sha256(p) for p in sorted(work.iterdir()) if p.name != MANIFEST
         }
@@ -466,7 +468,6 @@ def _manifest(
             "loss": "sum_k mean|GauSm_k(target) - GauSm_k(G(g; z))| (supp. eq. 1, mean over pixels)",
             "pyramid_kernels": list(config.pyramid_kernels),
             "gradient": "embed_grad" in specs,
-            **({"code_prior": float(code_prior)} if code_prior else {}),
         },
         "graphs": graphs_info,
         "weights": {"file": WEIGHTS_FILE, **sharing},
