@@ -119,3 +119,49 @@ def test_composed_styles_and_hard_negatives():
     assert style_name((None, None, None)) == "c" and style_name((0, None, 2)) == "c+sc0+ar2"
     assert npr_label_spec("sc1-rv0-ar3") == (1, 0, 3) and npr_label_spec("canny2") is None
     assert len({style_index(s) for s in seen}) == len(seen) and min(map(style_index, seen)) >= 1000
+
+
+def test_map_gates_start_as_the_plain_generator_and_follow_the_code():
+    from linestyle_training.configs import get_config
+    from linestyle_training.networks import build_networks
+
+    plain = build_networks(get_config("tiny"), seed=0)
+    gated = build_networks(get_config("tiny", ["map_gates=true"]), seed=0)
+    missing = gated.generator.load_state_dict(plain.generator.state_dict(), strict=False)
+    assert missing.missing_keys == ["map_gate.weight", "map_gate.bias"]
+    res, c = plain.config.resolution, plain.config.map_channels
+    g = torch.Generator().manual_seed(1)
+    maps = torch.rand(2, c, res, res, generator=g)
+    z = torch.randn(2, plain.config.z_dim, generator=g)
+    for nets in (plain, gated):
+        nets.generator.set_noise_mode("off")
+    geo = plain.geometry(maps)
+    # zero-initialised gates: exactly the generator without them
+    torch.testing.assert_close(gated.generator(geo, z, maps), plain.generator(geo, z, maps))
+    # the gates get a gradient from the drawing and then depend on the code
+    out = gated.generator(geo, z, maps)
+    out.mean().backward()
+    assert float(gated.generator.map_gate.weight.grad.abs().sum()) > 0
+    with torch.no_grad():
+        gated.generator.map_gate.weight.normal_()
+    a = gated.generator(geo, z, maps)
+    b = gated.generator(geo, -z, maps)
+    assert float((a - b).abs().max()) > 1e-4
+
+
+def test_a_fine_tune_may_add_map_gates(tmp_path):
+    from linestyle_training.configs import get_config
+    from linestyle_training.fit import _architecture, _load_states
+    from linestyle_training.networks import build_networks
+
+    old, new = get_config("tiny"), get_config("tiny", ["map_gates=true"])
+    assert _architecture(old, gates=False) == _architecture(new, gates=False)
+    assert _architecture(old) != _architecture(new)
+    states = {"generator": build_networks(old, seed=0).generator.state_dict()}
+    nets = build_networks(new, seed=0)
+    _load_states(nets, states, allow_missing=("map_gate.",))
+    with pytest.raises(RuntimeError, match="(?i)missing"):
+        _load_states(nets, states)  # strict without the allowance
+    del states["generator"]["blocks.0.conv1.weight"]
+    with pytest.raises(RuntimeError, match="blocks.0.conv1.weight"):
+        _load_states(nets, states, allow_missing=("map_gate.",))

@@ -96,6 +96,10 @@ class Config:
     architecture: str = "skip"  # "skip" (toRGB sum) or "resnet" (residual, variance-adjusted)
     noise_mode: str = "random"  # "random" training, "const" fixed buffer, "off"
     geometry_skips: str = "concat"  # maps re-injected at every generator resolution
+    # issue 22: per-channel gates on the re-injected maps from the style code, 1 + tanh(A z),
+    # A zero-initialised (identity at the start, so a fine-tune starts from the old model);
+    # lets the code switch a line family's evidence (dwkr, k1±, q1) on or off directly
+    map_gates: bool = False
     # ---- Discriminator D -----------------------------------------------------------------------
     d_channel_base: int = 4096  # channels at resolution r: min(base / r, max) (StyleGAN2 rule)
     d_channel_max: int = 64

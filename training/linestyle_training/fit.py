@@ -300,12 +300,14 @@ def fit(
     elif init_checkpoint is not None:
         ckpt = read_checkpoint(init_checkpoint)
         theirs = Config.from_dict(ckpt["config"])
-        if _architecture(theirs) != _architecture(config):
+        if _architecture(theirs, gates=False) != _architecture(config, gates=False):
             raise ConfigError(
                 f"{init_checkpoint}: checkpoint from another architecture ({theirs.name}); "
                 "fine-tune with its config (omit --config)"
             )
-        _load_states(nets, ckpt["state_dict"])
+        # a fine-tune may add the map gates (zero-initialised: the same generator to start with)
+        added = config.map_gates and not theirs.map_gates
+        _load_states(nets, ckpt["state_dict"], allow_missing=("map_gate.",) if added else ())
         provenance = {**(provenance or {}), "init": str(init_checkpoint), "init_step": ckpt["step"]}
 
     vgg = None
@@ -509,8 +511,8 @@ def _tensorboard(run: Path):
     return SummaryWriter(str(run / "tb"))
 
 
-def _architecture(config: Config) -> dict:
-    """The config fields that decide the networks' parameter shapes."""
+def _architecture(config: Config, gates: bool = True) -> dict:
+    """The config fields that decide the networks' parameter shapes (``gates``: with map_gates)."""
     keys = (
         "map_channels",
         "geonet_channels",
@@ -526,16 +528,26 @@ def _architecture(config: Config) -> dict:
         "d_channel_base",
         "d_channel_max",
         "d_condition",
-    )
+    ) + (("map_gates",) if gates else ())
     d = config.to_dict()
     return {k: d.get(k) for k in keys}
 
 
-def _load_states(nets, states: dict) -> None:
+def _load_states(nets, states: dict, allow_missing: tuple[str, ...] = ()) -> None:
     for name, state in states.items():
         module = getattr(nets, name, None)
-        if module is not None:
+        if module is None:
+            continue
+        if not allow_missing:
             module.load_state_dict(state)
+            continue
+        result = module.load_state_dict(state, strict=False)
+        missing = [k for k in result.missing_keys if not k.startswith(allow_missing)]
+        if missing or result.unexpected_keys:
+            raise RuntimeError(
+                f"{name}: checkpoint does not match (missing {missing}, "
+                f"unexpected {result.unexpected_keys})"
+            )
 
 
 @torch.no_grad()

@@ -400,6 +400,11 @@ class Generator(nn.Module):
                 )
             )
         self.blocks = nn.ModuleList(blocks)
+        self.map_gate = None
+        if getattr(config, "map_gates", False) and config.geometry_skips != "none":
+            self.map_gate = FullyConnectedLayer(config.z_dim, config.map_channels)
+            with torch.no_grad():
+                self.map_gate.weight.zero_()  # gates = 1: the generator without them
 
     def set_noise_mode(self, mode: str) -> None:
         """Set the default noise mode of every layer ("random", "const", "off")."""
@@ -423,6 +428,8 @@ class Generator(nn.Module):
             if maps is None:
                 raise ValueError("this generator re-injects geometry maps: pass maps (B, 6, H, W)")
             level = maps
+            if self.map_gate is not None:
+                level = level * (1.0 + torch.tanh(self.map_gate(w)))[:, :, None, None]
             pyramid[4] = level
             for i in range(3, -1, -1):
                 level = F.avg_pool2d(level, 2)
