@@ -295,3 +295,26 @@ def test_forked_child_falls_back_to_embree_without_touching_gl(sphere_frame):
         pytest.fail("forked child hung")
     assert os.read(read, 8) == b"ok"
     assert r.backend == "gl" and (r.render(sphere_frame).face_id == parent).all()
+
+
+def test_closing_one_gl_rasterizer_mid_frame_of_another_keeps_its_frame(sphere_frame):
+    """A rasterizer closed by the garbage collector (``__del__``) can run while another one is
+    drawing: closing must not unbind the other's context, or its frame reads back stale ids."""
+    with _rasterizer((64, 64), "gl") as ref:
+        want = ref.face_ids(sphere_frame).copy()
+    shape = icosphere(0.5, 2)
+    other = mesh_frame(shape.vertices + [0.6, 0.0, 0.0], shape.faces, sphere_frame.camera)
+    a = _rasterizer((64, 64), "gl")
+    stale = a.face_ids(other).copy()  # what a broken frame would read back
+    assert (stale != want).sum() > 500
+    b = _rasterizer((64, 64), "gl")
+    original = a._backend._upload
+
+    def upload_then_collect(frame):  # b is closed in the middle of a's frame
+        original(frame)
+        b.close()
+
+    a._backend._upload = upload_then_collect
+    got = a.face_ids(sphere_frame)
+    a.close()
+    assert (got == want).all()

@@ -207,7 +207,12 @@ class _EGLContext:
         from OpenGL import EGL
 
         if self._display is not None and self._context is not None:
-            self.make_uncurrent()
+            # Unbind only our own context: a backend closed by the garbage collector (``__del__``)
+            # can run in the middle of another backend's frame, whose context is the current one;
+            # unbinding that made the rest of its frame draw nowhere and read back the previous
+            # frame's ids (seen as a wrong depth range now and then in long processes).
+            if EGL.eglGetCurrentContext() == self._context:
+                self.make_uncurrent()
             EGL.eglDestroyContext(self._display, self._context)
         self._display = self._context = None
 
