@@ -290,6 +290,7 @@ def test_schedules(tiny):
     paper_weights = loss_weights(paper, 0)
     assert paper_weights.pop("triplet") == 0.0
     assert paper_weights.pop("code_triplet") == 0.0
+    assert paper_weights.pop("family") == 0.0
     assert paper_weights == {k: 1.0 for k in paper_weights}
 
 

@@ -165,3 +165,47 @@ def test_a_fine_tune_may_add_map_gates(tmp_path):
     del states["generator"]["blocks.0.conv1.weight"]
     with pytest.raises(RuntimeError, match="blocks.0.conv1.weight"):
         _load_states(nets, states, allow_missing=("map_gate.",))
+
+
+def test_family_head_loss_reads_the_levels_and_ignores_unknown():
+    from linestyle_training.data.torch_dataset import family_levels
+    from linestyle_training.losses import family_loss
+
+    assert family_levels((0, None, 2)) == [0, 4, 2]
+    assert family_levels(None) == [-1, -1, -1]  # a Canny drawing: no family targets
+    head = torch.nn.Linear(8, 15)
+    codes = torch.randn(4, 8)
+    levels = torch.tensor([[0, 4, 2], [4, 4, 4], [-1, -1, -1], [1, 0, 3]])
+    loss = family_loss(head, codes, levels)
+    logits = head(codes).reshape(4, 3, 5)
+    keep = levels >= 0
+    expected = torch.nn.functional.cross_entropy(logits[keep], levels[keep])
+    assert float(loss) == pytest.approx(float(expected), rel=1e-6)
+    assert float(family_loss(head, codes, torch.full((4, 3), -1))) == 0.0
+    # a code that holds the levels linearly can be fitted to a low loss
+    opt = torch.optim.Adam(head.parameters(), lr=0.05)
+    codes = torch.eye(8)[:4] * 3.0
+    for _ in range(200):
+        opt.zero_grad()
+        family_loss(head, codes, levels).backward()
+        opt.step()
+    assert float(family_loss(head, codes, levels)) < 0.05
+
+
+def test_family_head_is_training_only_and_loads_either_way():
+    from linestyle_training.configs import get_config
+    from linestyle_training.fit import _load_states
+    from linestyle_training.networks import build_networks
+
+    plain = build_networks(get_config("tiny"), seed=0)
+    probed = build_networks(get_config("tiny", ["w_family=1"]), seed=0)
+    assert plain.stylenet.family_head is None and probed.stylenet.family_head is not None
+    # the head is trained with the encoders
+    ids = {id(p) for p in probed.generator_parameters()}
+    assert all(id(p) in ids for p in probed.stylenet.family_head.parameters())
+    # a checkpoint without the head into a config with it, and the reverse
+    _load_states(probed, {"stylenet": plain.stylenet.state_dict()})
+    _load_states(plain, {"stylenet": probed.stylenet.state_dict()})
+    res, c = plain.config.resolution, plain.config.map_channels
+    d, m = torch.rand(1, 1, res, res), torch.rand(1, c, res, res)
+    torch.testing.assert_close(plain.stylenet(d, m), probed.stylenet(d, m))

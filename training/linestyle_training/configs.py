@@ -143,6 +143,8 @@ class Config:
     # (d) StyleNet separates styles: the code of x at another frame must be nearer the code of x
     #     at this frame than the code of y at this frame, by code_margin * the batch's code spread
     w_code_triplet: float = 0.0
+    # (d') a linear head on StyleNet's code predicts each family's level (0-3, or off): cross-entropy
+    w_family: float = 0.0
     code_margin: float = 0.25
     family_weight_max: float = 8.0
     # (e) probability that a training pair uses a style composed from the NPR layers (contours plus

@@ -538,6 +538,12 @@ def _load_states(nets, states: dict, allow_missing: tuple[str, ...] = ()) -> Non
         module = getattr(nets, name, None)
         if module is None:
             continue
+        if getattr(module, "family_head", 1) is None:  # a training-only probe this config lacks
+            state = {k: v for k, v in state.items() if not k.startswith("family_head.")}
+        if getattr(module, "family_head", None) is not None and not any(
+            k.startswith("family_head.") for k in state
+        ):
+            allow_missing = (*allow_missing, "family_head.")
         if not allow_missing:
             module.load_state_dict(state)
             continue

@@ -365,6 +365,7 @@ def loss_weights(config: Config, step: int) -> dict[str, float]:
         "adv": config.w_adv if discriminator_active(config, step) else 0.0,
         "triplet": config.w_triplet,
         "code_triplet": config.w_code_triplet,
+        "family": config.w_family,
     }
 
 
@@ -394,6 +395,15 @@ def code_triplet_loss(
     pos = (z_anchor - z_positive).square().mean(dim=1)
     neg = (z_anchor - z_negative).square().mean(dim=1)
     return (F.relu(pos - neg + margin * spread) / spread).mean()
+
+
+def family_loss(head, codes: torch.Tensor, levels: torch.Tensor) -> torch.Tensor:
+    """Issue 22 (d'): cross-entropy of a linear head on the codes (N, z_dim) against each line
+    family's level (N, F) in 0..4 (4 = off; -1 = unknown, e.g. a Canny label: ignored)."""
+    logits = head(codes).reshape(codes.shape[0], levels.shape[1], -1)  # (N, F, levels)
+    if not bool((levels >= 0).any()):
+        return codes.new_zeros(())
+    return F.cross_entropy(logits.permute(0, 2, 1), levels, ignore_index=-1)
 
 
 def _check_batch(batch, need_second: bool) -> None:
@@ -491,6 +501,11 @@ def generator_losses(
         out["code_triplet"] = w["code_triplet"] * code_triplet_loss(
             z_a, z_1, z_2, codes, config.code_margin
         )
+    head = getattr(nets.stylenet, "family_head", None)
+    if w["family"] > 0 and head is not None and "family_x" in batch:
+        # codes of I_{b,x}, I_{a,x} [, I_{a,y}] against their styles' family levels
+        targets = [batch["family_x"], batch["family_x"]] + ([batch["family_y"]] if second else [])
+        out["family"] = w["family"] * family_loss(head, codes, torch.cat(targets))
     if not w["intrinsic"]:
         out["intrinsic"] = zero
     elif config.intrinsic == "relative":

@@ -498,6 +498,12 @@ class GeoNet(nn.Module):
         return self.trunk(maps)
 
 
+#: line families a composed style switches (suggestive contours, ridges+valleys, apparent ridges)
+FAMILIES = ("sc", "rv", "ar")
+#: classes of the family head: levels 0-3, and 4 = the family is off
+FAMILY_LEVELS = 5
+
+
 class StyleNet(nn.Module):
     """E_S: drawing (B, 1, H, W) ⊕ maps (B, 6, H, W) -> z (B, z_dim), 2nd-moment normalised (eq. 2).
 
@@ -538,6 +544,13 @@ class StyleNet(nn.Module):
             self.to_code = nn.Sequential(
                 nn.Linear(2 * c1, hidden), nn.LeakyReLU(0.2), nn.Linear(hidden, config.z_dim)
             )
+        # issue 22 (d): a linear probe of the code for each line family's level (training only;
+        # not part of the exported graph): it makes the families linearly readable from z
+        self.family_head = (
+            nn.Linear(config.z_dim, FAMILY_LEVELS * len(FAMILIES))
+            if getattr(config, "w_family", 0.0) > 0
+            else None
+        )
 
     def forward(self, drawing: torch.Tensor, maps: torch.Tensor) -> torch.Tensor:
         if self.arch == "paper":

@@ -241,6 +241,7 @@ class PairDataset(torch.utils.data.Dataset):
         specs = None
         if self.composed > 0 and rng.random() < self.composed:
             specs = sample_composed(rng)
+        spec_x, spec_y = specs if specs is not None else (npr_label_spec(x), npr_label_spec(y))
         if specs is None and not self.family_balance:
             got_a = self.data.read(a, [x, y])
             got_b = self.data.read(b, [x])
@@ -283,6 +284,8 @@ class PairDataset(torch.utils.data.Dataset):
         out["frame_b"] = torch.tensor(b, dtype=torch.int64)
         out["label_x"] = torch.tensor(index_x, dtype=torch.int64)
         out["label_y"] = torch.tensor(index_y, dtype=torch.int64)
+        out["family_x"] = torch.tensor(family_levels(spec_x), dtype=torch.int64)
+        out["family_y"] = torch.tensor(family_levels(spec_y), dtype=torch.int64)
         return out
 
     def _read_layers(self, a: int, b: int, x: str, y: str, specs):
@@ -323,6 +326,14 @@ CANONICAL_STYLES = (
     (None, None, 0),  # + apparent ridges
     (0, 0, 0),  # all families, level 0
 )
+
+
+def family_levels(spec: tuple | None) -> list[int]:
+    """Targets of the family head: each family's level 0-3, 4 when it is off, -1 for a drawing
+    that is not an NPR composition (Canny, or no spec)."""
+    if spec is None:
+        return [-1] * len(COMPOSED_FAMILIES)
+    return [4 if lev is None else int(lev) for lev in spec]
 
 
 def style_name(spec: tuple) -> str:
