@@ -40,8 +40,9 @@ def main(argv=None) -> None:
     torch.set_num_threads(args.threads)
     ck = torch.load(args.checkpoint, map_location="cpu", weights_only=False)
     cfg = Config.from_dict(ck["config"])
-    if not cfg.composed_labels:
-        cfg = Config.from_dict({**cfg.to_dict(), "composed_labels": 0.8})
+    # the training loop's composed styles (with their family weights, so every item has them)
+    composed = cfg.composed_labels or 0.8
+    cfg = Config.from_dict({**cfg.to_dict(), "composed_labels": composed, "family_balance": True})
     nets = build_networks(cfg, seed=0)
     state = ck["state_dict"]["stylenet"]
     nets.stylenet.load_state_dict(
