@@ -428,12 +428,16 @@ class Generator(nn.Module):
             if maps is None:
                 raise ValueError("this generator re-injects geometry maps: pass maps (B, 6, H, W)")
             level = maps
-            if self.map_gate is not None:
-                level = level * (1.0 + torch.tanh(self.map_gate(w)))[:, :, None, None]
             pyramid[4] = level
             for i in range(3, -1, -1):
                 level = F.avg_pool2d(level, 2)
                 pyramid[i] = level
+            if self.map_gate is not None:
+                # per-channel gates commute with the average pooling; applied after it, the
+                # code's gradient does not pass through the pooling (no avg_pool2d_backward in
+                # the exported embed_grad graph)
+                gate = (1.0 + torch.tanh(self.map_gate(w)))[:, :, None, None]
+                pyramid = [level * gate for level in pyramid]
         if not self.const_input and g is None:
             raise ValueError("this generator starts from geometry: pass g = GeoNet(maps)")
         x, img = (None if self.const_input else g), None
