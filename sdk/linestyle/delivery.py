@@ -233,9 +233,12 @@ def deliver(
     renderer: str = "auto",
     threshold: float = 0.5,
     stats: dict | None = None,
+    lines=None,
 ) -> np.ndarray:
     """The working-size ``drawing`` redrawn at delivery ``size`` from its vectorised strokes,
-    snapped to the mesh's lines at ``size`` when ``seq`` and ``t`` are given: (H, W) float32."""
+    snapped to the mesh's lines at ``size`` when ``seq`` and ``t`` are given: (H, W) float32.
+    ``lines``: the lines to snap to, when already computed (a :class:`linestyle.npr.LineSet` at
+    ``size``; line sets pass each set's own lines), instead of :func:`mesh_lines`."""
     import time
 
     from .errors import DrawingError
@@ -253,8 +256,9 @@ def deliver(
     t1 = time.perf_counter()
     scale = np.array([width / w, height / h])
     groups = []  # silhouettes first: a point near one goes there, not onto an inner line
-    if seq is not None and t is not None:
+    if lines is None and seq is not None and t is not None:
         lines = mesh_lines(seq, t, size, renderer)
+    if lines is not None:
         outer = [f for f in ("contours", "boundaries") if f in lines.families]
         inner = [f for f in lines.families if f not in outer]
         groups = [_densify(lines.of(fams)) for fams in (outer, inner) if fams]

@@ -50,6 +50,7 @@ __all__ = [
     "embed_line_set",
     "npr_line_sets",
     "render_line_sets",
+    "set_lines",
     "set_maps",
 ]
 
@@ -327,13 +328,18 @@ def composite(layers: Iterable[np.ndarray], shape: tuple[int, int] | None = None
 def depth_order(labels: np.ndarray, depth: np.ndarray, n: int) -> list[int]:
     """Set indices farthest first, by the median view depth of their visible pixels (sets not
     seen at all come first: their layers are empty)."""
-    med = np.full(n, np.inf)
     flat = labels.reshape(-1)
-    d = np.asarray(depth).reshape(-1)
+    seen = flat >= 0
+    return _depth_order_compact(flat[seen], np.asarray(depth).reshape(-1)[seen], n)
+
+
+def _depth_order_compact(labels: np.ndarray, depths: np.ndarray, n: int) -> list[int]:
+    """:func:`depth_order` from the covered pixels' set labels and depths (compact arrays)."""
+    med = np.full(n, np.inf)
     for i in range(n):
-        sel = flat == i
+        sel = labels == i
         if sel.any():
-            med[i] = float(np.median(d[sel]))
+            med[i] = float(np.median(depths[sel]))
     # farthest first; unseen (inf) before everything
     return sorted(range(n), key=lambda i: (-med[i], i))
 
@@ -378,13 +384,21 @@ class _SetGeometry:
         self._frames: dict[float, tuple] = {}
 
     def get(self, t: float):
+        """``(maps (6, H, W), labels (H, W), order)`` of frame ``t``: the scene's maps, the pixels'
+        sets and the sets farthest first — from the visibility buffer's compact arrays (covered
+        pixels only; no dense depth image)."""
         hit = self._frames.get(t)
         if hit is None:
             maps = self.maker.maps(t)
             vbuf = maps.visibility
             frame = self.seq.frame(t)
-            labels = self.assignment.pixel_labels(frame, vbuf.face_id, self.seq.cache)
-            hit = self._frames[t] = (maps.data, labels, vbuf.depth)
+            faces = self.assignment.face_labels(frame, self.seq.cache)
+            seen = faces[vbuf.face_id.reshape(-1)[vbuf.pixels]]
+            labels = np.full(vbuf.face_id.size, -1, np.int16)
+            labels[vbuf.pixels] = seen
+            labels = labels.reshape(vbuf.face_id.shape)
+            order = _depth_order_compact(seen, vbuf.depths, len(self.assignment.keys))
+            hit = self._frames[t] = (maps.data, labels, order)
         return hit
 
     @classmethod
@@ -459,6 +473,86 @@ def set_keyframes(keyframes, sets: LineSets, fallback, where: str = "", quiet=Fa
     return out
 
 
+def _set_tiles(per_frame, pairs, tile: int):
+    """The model-size tiles of every (frame, set) pair of a working frame larger than the model.
+
+    Returns ``(crops (T, 6, tile, tile), owner [(pair index, tile index)], layout)`` where
+    ``layout[p] = (origins, weights, padded work size)``. A tile that holds no pixel of the set
+    is not run (its maps are all background: the set draws nothing there) — the per-set pass is
+    masked to the tiles the set is seen in."""
+    from .delivery import crop_tiles, pad_to_tiles, tile_origins, tile_weights
+
+    crops, owner, layout = [], [], []
+    for p, (j, i) in enumerate(pairs):
+        data, labels, _ = per_frame[j]
+        maps = pad_to_tiles(set_maps(data, labels, i), tile)
+        mine = np.zeros(maps.shape[1:], bool)
+        mine[: labels.shape[0], : labels.shape[1]] = labels == i
+        work = (maps.shape[2], maps.shape[1])
+        origins = tile_origins(work, tile)
+        layout.append((origins, tile_weights(origins, work, tile), work))
+        for k, (x, y) in enumerate(origins):
+            if mine[y : y + tile, x : x + tile].any():
+                owner.append((p, k))
+                crops.append(crop_tiles(maps, [(x, y)], tile)[0])
+    return (np.stack(crops) if crops else None), owner, layout
+
+
+def _run_model(model, maps, z, stats):
+    """GeoNet and the generator on a batch of model-size maps, timed into ``stats``."""
+    t0 = _time.perf_counter()
+    g = model.encode_geometry(maps) if getattr(model, "uses_geometry", True) else None
+    t1 = _time.perf_counter()
+    out = model.generate(g, z, maps if getattr(model, "needs_maps", True) else None)
+    stats.geonet += t1 - t0
+    stats.generate += _time.perf_counter() - t1
+    return np.asarray(out, np.float32)
+
+
+def generate_sets(model, per_frame, pairs, z, stats=None) -> list[np.ndarray]:
+    """The working-size drawing of every (frame j, set i) pair, all in one batch.
+
+    ``per_frame[j] = (maps (6, h, w), labels (h, w), …)`` of the scene; ``z[p]`` the code of
+    pair ``p``. At the model's size each pair is one sample of set i's maps; a larger working frame
+    runs model-size tiles (:mod:`linestyle.delivery`), only those that hold a pixel of the set,
+    and blends them (the skipped tiles see only background and draw nothing)."""
+    from .delivery import blend_tiles
+    from .render import RenderStats
+
+    stats = stats if stats is not None else RenderStats()
+    tile = int(min(model.size))
+    h, w = per_frame[pairs[0][0]][1].shape
+    if (w, h) == tuple(model.size):
+        # each pair's set maps written straight into the batch (no per-set copy, no stack)
+        c = per_frame[pairs[0][0]][0].shape[0]
+        maps = np.zeros((len(pairs), c, h, w), np.float32)
+        for p, (j, i) in enumerate(pairs):
+            np.copyto(maps[p], per_frame[j][0], where=(per_frame[j][1] == i)[None])
+        return list(_run_model(model, maps, np.asarray(z, np.float32), stats))
+    crops, owner, layout = _set_tiles(per_frame, pairs, tile)
+    zt = np.asarray(z, np.float32)[[p for p, _ in owner]]
+    drawings = _run_model(model, crops, zt, stats) if crops is not None else []
+    tiles = [np.zeros((len(lay[0]), tile, tile), np.float32) for lay in layout]
+    for (p, k), d in zip(owner, drawings, strict=True):
+        tiles[p][k] = d
+    return [
+        blend_tiles(tiles[p], layout[p][0], layout[p][1], layout[p][2])[:h, :w]
+        for p in range(len(pairs))
+    ]
+
+
+class _DeliveryFrame:
+    """One frame at delivery size: the pixel labels and each set's own visible mesh lines (one
+    curve extraction for the whole scene, split by set), kept for the frame being drawn."""
+
+    def __init__(self, seq, t, size, assignment, renderer):
+        from .delivery import SNAP_FAMILIES
+
+        every = {f: 0 for f in SNAP_FAMILIES}
+        chosen = {nm: every for nm in assignment.names}
+        self.labels, self.vbuf, self.lines = set_lines(seq, t, size, assignment, chosen, renderer)
+
+
 def render_line_sets(
     seq,
     model,
@@ -478,18 +572,21 @@ def render_line_sets(
     the shot's sidecar. A set without keyframes takes the default set's; without any, the bundle's
     preset ``style`` (or its default) is held over the shot. ``step`` renders on twos as
     :func:`linestyle.render`.
+
+    ``size`` is any (width, height) up to 4096 a side, as :func:`linestyle.render`: the sets are
+    generated at the model's pixel density (the working size, in model-size tiles; a set is run
+    only on the tiles it is seen in) and each layer is drawn at ``size`` from its vectorised
+    strokes, snapped to that set's own visible mesh lines, then cut to the set's pixels at
+    ``size`` (:mod:`linestyle.delivery`).
     """
-    from .errors import ConfigError
+    from .delivery import check_size, deliver, working_size
     from .keyframes import Keyframes
     from .render import RenderStats, hold_times, preset_code
 
     sets = line_sets if isinstance(line_sets, LineSets) else LineSets(line_sets)
-    size = tuple(size or model.size)
-    if size != tuple(model.size):
-        raise ConfigError(
-            f"line sets are drawn at the model's size ({model.size[0]}x{model.size[1]}) only, not "
-            f"{size[0]}x{size[1]}; drop --size (or render without --line-sets)"
-        )
+    size = check_size(tuple(size or model.size))
+    work = working_size(size, model.size, seq.camera(seq.time_codes[0]))
+    delivered = tuple(size) != tuple(model.size)
     assignment = sets.assign(seq)
     where = str(seq.path)
     if keyframes is None and style is None:
@@ -506,7 +603,7 @@ def render_line_sets(
     times = list(seq.time_codes if times is None else [seq.check_time(t) for t in times])
     holds = hold_times(seq, times, step)
     drawn_times = sorted(set(holds.values()))
-    geo = _SetGeometry.of(seq, size, renderer, assignment)
+    geo = _SetGeometry.of(seq, work, renderer, assignment)
     stats = stats if stats is not None else RenderStats()
     n = len(sets.keys)
     names = assignment.names
@@ -516,7 +613,7 @@ def render_line_sets(
         chunk = drawn_times[start : start + batch]
         t0 = _time.perf_counter()
         per_frame = [geo.get(t) for t in chunk]
-        t1 = _time.perf_counter()
+        stats.maps += _time.perf_counter() - t0
         # one batch of (frame, set) pairs; sets seen on no pixel of a frame are skipped
         pairs = [
             (j, i)
@@ -524,31 +621,33 @@ def render_line_sets(
             for i in range(n)
             if (labels == i).any()
         ]
-        layers = {(j, i): None for j in range(len(chunk)) for i in range(n)}
+        layers = {}
         if pairs:
-            maps = np.stack([set_maps(per_frame[j][0], per_frame[j][1], i) for j, i in pairs])
             codes = {k: per_set[k].codes_at(chunk) for k in sets.keys}
             z = np.stack([codes[sets.keys[i]][j] for j, i in pairs])
-            t2 = _time.perf_counter()
-            g = model.encode_geometry(maps) if getattr(model, "uses_geometry", True) else None
-            t3 = _time.perf_counter()
-            out = model.generate(g, z, maps if getattr(model, "needs_maps", True) else None)
-            t4 = _time.perf_counter()
+            out = generate_sets(model, per_frame, pairs, z, stats)
             for (j, i), d in zip(pairs, out, strict=True):
                 layers[(j, i)] = clip_layer(d, per_frame[j][1], i)
-            stats.geonet += t3 - t2
-            stats.generate += t4 - t3
-        stats.maps += t1 - t0
         h, w = size[1], size[0]
         for j, t in enumerate(chunk):
-            _, labels, depth = per_frame[j]
-            lay = {
-                names[i]: (
-                    layers[(j, i)] if layers[(j, i)] is not None else np.zeros((h, w), np.float32)
+            _, labels, seen_order = per_frame[j]
+            order = [names[i] for i in seen_order]
+            if delivered:
+                t1 = _time.perf_counter()
+                full = _DeliveryFrame(seq, t, size, assignment, renderer)
+                labels = full.labels
+                for i in range(n):
+                    if (j, i) in layers:
+                        d = deliver(layers[(j, i)], size, seq, t, renderer, stats=stats.extra,
+                                    lines=full.lines[names[i]])  # fmt: skip
+                        layers[(j, i)] = clip_layer(d, labels, i)
+                stats.extra["deliver_s"] = stats.extra.get("deliver_s", 0.0) + (
+                    _time.perf_counter() - t1
                 )
+            lay = {
+                names[i]: layers[(j, i)] if (j, i) in layers else np.zeros((h, w), np.float32)
                 for i in range(n)
             }
-            order = [names[i] for i in depth_order(labels, depth, n)]
             drawn[t] = LineSetFrame(
                 time=t,
                 composite=composite([lay[nm] for nm in order], (h, w)),
@@ -648,6 +747,64 @@ def embed_at(seq, model, t: float, drawing: np.ndarray, sets: LineSets, name: st
 # --------------------------------------------------------------------------------------------------
 
 
+def set_lines(seq, t: float, size, assignment: SetAssignment, chosen, renderer="auto"):
+    """Each set's visible NPR lines at frame ``t``: ``(labels, vbuf, {name: LineSet})``.
+
+    ``chosen`` maps set names to ``{family: level}``. Curves are extracted once for the whole mesh
+    (the union of the families chosen), split by the set of their faces and hidden against the
+    scene's one visibility buffer ``vbuf``; ``labels`` are the pixels' sets at ``size``."""
+    from .npr.context import FrameContext
+    from .npr.extract import check_lines, curve_levels, family_curves, min_length, rasterizer
+    from .npr.levels import for_sequence
+    from .npr.lineset import LineSet
+    from .npr.visibility import visible_lines
+
+    names = assignment.names
+    families = set()
+    for sel in chosen.values():
+        families.update(check_lines(list(sel)))
+    frame = seq.frame(t)
+    vbuf = rasterizer(seq, size, renderer).render(frame)
+    labels = assignment.pixel_labels(frame, vbuf.face_id, seq.cache)
+    if not len(frame.faces):
+        return labels, vbuf, {nm: LineSet.empty(size) for nm in names}
+    ctx = FrameContext(frame, for_sequence(seq), seq.cache)
+    ordered = [
+        f
+        for f in (
+            "contours",
+            "boundaries",
+            "suggestive",
+            "ridges",
+            "valleys",
+            "apparent",
+            "creases",
+            "materials",
+        )
+        if f in families
+    ]
+    curves = family_curves(ctx, ordered)
+    levels = curve_levels(ctx, curves)
+    face_set = assignment.face_labels(frame, seq.cache)
+    lines = {}
+    for i, nm in enumerate(names):
+        parts = [c.split(face_set[c.face] == i, lev) for c, lev in zip(curves, levels)]
+        vis = visible_lines(
+            [p[0] for p in parts],
+            [p[1] for p in parts],
+            frame,
+            size,
+            vbuf.face_id,
+            min_length(size),
+            seq.cache,
+        )
+        sel = dict(chosen[nm])
+        if "contours" in sel:
+            sel.setdefault("boundaries", sel["contours"])
+        lines[nm] = vis.select(sel) if len(vis) else vis
+    return labels, vbuf, lines
+
+
 def npr_line_sets(
     seq,
     t: float,
@@ -662,15 +819,10 @@ def npr_line_sets(
     ``selections`` maps set names (``"default"`` for the default set) to ``{family: level}``;
     a set missing from it uses ``selections["*"]`` if given, else contours only. Curves are
     extracted once for the whole mesh, split by the set of their faces and hidden against the
-    scene's one visibility buffer; layers are clipped to zero on the other sets' pixels and
-    composited farthest first, as :func:`render_line_sets`.
+    scene's one visibility buffer (:func:`set_lines`); layers are clipped to zero on the other
+    sets' pixels and composited farthest first, as :func:`render_line_sets`.
     """
     from .npr import draw as draw_lines
-    from .npr.context import FrameContext
-    from .npr.extract import check_lines, curve_levels, family_curves, min_length, rasterizer
-    from .npr.levels import for_sequence
-    from .npr.lineset import LineSet
-    from .npr.visibility import visible_lines
 
     sets = line_sets if isinstance(line_sets, LineSets) else LineSets(line_sets)
     assignment = sets.assign(seq)
@@ -678,49 +830,7 @@ def npr_line_sets(
     n = len(names)
     fallback = selections.get("*", {"contours": 0, "boundaries": 0})
     chosen = {nm: dict(selections.get(nm, fallback)) for nm in names}
-    families = set()
-    for sel in chosen.values():
-        families.update(check_lines(list(sel)))
-    frame = seq.frame(t)
-    vbuf = rasterizer(seq, size, renderer).render(frame)
-    labels = assignment.pixel_labels(frame, vbuf.face_id, seq.cache)
-    lines: dict[str, LineSet] = {}
-    if len(frame.faces):
-        ctx = FrameContext(frame, for_sequence(seq), seq.cache)
-        ordered = [
-            f
-            for f in (
-                "contours",
-                "boundaries",
-                "suggestive",
-                "ridges",
-                "valleys",
-                "apparent",
-                "creases",
-                "materials",
-            )
-            if f in families
-        ]
-        curves = family_curves(ctx, ordered)
-        levels = curve_levels(ctx, curves)
-        face_set = assignment.face_labels(frame, seq.cache)
-        for i, nm in enumerate(names):
-            parts = [c.split(face_set[c.face] == i, lev) for c, lev in zip(curves, levels)]
-            vis = visible_lines(
-                [p[0] for p in parts],
-                [p[1] for p in parts],
-                frame,
-                size,
-                vbuf.face_id,
-                min_length(size),
-                seq.cache,
-            )
-            sel = {f: lev for f, lev in chosen[nm].items()}
-            if "contours" in sel:
-                sel.setdefault("boundaries", sel["contours"])
-            lines[nm] = vis.select(sel) if len(vis) else vis
-    else:
-        lines = {nm: LineSet.empty(size) for nm in names}
+    labels, vbuf, lines = set_lines(seq, t, size, assignment, chosen, renderer)
     h, w = size[1], size[0]
     layers = {}
     for i, nm in enumerate(names):

@@ -182,7 +182,16 @@ class LineSetStrokes:
 
     ``style="keyframe"`` redraws each set's strokes in the appearance learned from *that set's*
     keyframes (``keyframes``: set name → :class:`linestyle.Keyframes`); a set whose keyframes
-    have no appearance keeps its strokes as generated."""
+    have no appearance keeps its strokes as generated.
+
+    Chunk-safe stroke identity (as :class:`linestyle.strokes.pipeline.RenderStrokes`): each set's
+    tracking restarts at that set's ``anchors`` (set name → anchor times,
+    :func:`linestyle.strokes.coherence.anchor_times` of the set's keyframes); a farm chunk feeds
+    the drawn frames from the earliest segment anchor (:func:`replay_times`), and frames no output
+    frame holds (``holds``) are tracked, not written. With ``store_dir`` each set's strokes are kept
+    per frame (``store_dir/<set>/frame.NNNN.npz``) and :meth:`finish` writes the curve scopes from
+    every stored frame under a lock, so the last chunk of a farm render leaves the same layer as
+    one run."""
 
     def __init__(
         self,
@@ -196,6 +205,8 @@ class LineSetStrokes:
         renderer="auto",
         holds=None,
         keyframes=None,
+        anchors=None,
+        store_dir=None,
     ):
         from .strokes.pipeline import Restyler, SequenceMotion
 
@@ -204,7 +215,14 @@ class LineSetStrokes:
         self.style = style
         self.svg_dir = Path(svg_dir) if svg_dir is not None else None
         self.usd_path = Path(usd_path) if usd_path is not None else None
+        self.store_dir = Path(store_dir) if store_dir is not None else None
         self.holds = holds
+        self.names = list(names)
+        self.anchors = (
+            {n: sorted(float(a) for a in anchors.get(n, ())) for n in self.names}
+            if anchors is not None
+            else None
+        )
         self.restylers = {}
         self.appearance = set()
         for n in names:
@@ -228,7 +246,22 @@ class LineSetStrokes:
                 self.restylers[n] = Restyler(style, boil=boil)
         self.motion = SequenceMotion(seq, self.size, renderer)
         self.strokes: dict[str, dict[float, list]] = {n: {} for n in names}
+        self.replayed: list[float] = []  # drawn frames tracked but not written (chunk replay)
         self._previous = None
+        self._tracked: dict[str, float | None] = dict.fromkeys(self.names)
+
+    def _restart(self, name: str, t: float) -> None:
+        """Restart set ``name``'s tracking at its anchors (and on the first frame it sees)."""
+        from .strokes.coherence import segment_index
+
+        if self.anchors is None:
+            return
+        anchors = self.anchors[name]
+        if not anchors:
+            return
+        if self._tracked[name] is None or t in anchors:
+            self.restylers[name].restart(segment_index(t, anchors))
+            self._tracked[name] = None
 
     def frame(self, frame):
         """Vectorise one :class:`~linestyle.linesets.LineSetFrame`; returns it with restyled
@@ -236,29 +269,43 @@ class LineSetStrokes:
         from .imaging import atomic_write
         from .linesets import LineSetFrame, composite
         from .render import frame_filename
+        from .strokes.pipeline import save_frame_strokes
         from .strokes.render import rasterise
 
-        t = frame.time
-        mv = self.motion(self._previous, t) if self._previous is not None else None
+        t = float(frame.time)
+        for name in self.names:
+            self._restart(name, t)
+        needs_motion = any(self._tracked[n] is not None for n in self.names)
+        mv = self.motion(self._previous, t) if needs_motion and self._previous is not None else None
         self._previous = t
+        shown = [u for u, h in self.holds.items() if h == t] if self.holds is not None else [t]
         layers = dict(frame.layers)
         groups = {}
         for name, ink in frame.layers.items():
+            motion = mv if self._tracked.get(name) is not None else None
             if name in self.appearance:
-                strokes = self.restylers[name].drawing(ink, mv, t)
+                strokes = self.restylers[name].drawing(ink, motion, t)
                 level = self.restylers[name].darkness
             else:
-                strokes = self.restylers[name].drawing(ink, mv)
+                strokes = self.restylers[name].drawing(ink, motion)
                 level = 1.0
-            self.strokes[name][t] = strokes
+            self._tracked[name] = t
             groups[name] = strokes
+            if not shown:
+                continue
+            self.strokes[name][t] = strokes
+            if self.store_dir is not None:
+                for u in shown:
+                    save_frame_strokes(self.store_dir / name, u, strokes)
             if name in self.appearance or self.style not in (None, "keyframe"):
                 layers[name] = (
                     rasterise(strokes, self.size, level) if strokes else np.zeros_like(ink)
                 )
+        if not shown:
+            self.replayed.append(t)
+            return frame
         if self.svg_dir is not None:
             text = strokes_svg(groups, self.size, frame.order)
-            shown = [u for u, h in (self.holds or {t: t}).items() if h == t] or [t]
             for u in shown:
                 with atomic_write(self.svg_dir / frame_filename(u, ext="svg"), "w") as f:
                     f.write(text)
@@ -271,16 +318,23 @@ class LineSetStrokes:
         self.motion.close()
         if self.usd_path is None:
             return None
-        holds = self.holds or {}
-        out = {}
-        for name, per in self.strokes.items():
-            ts = list(times) if times is not None else sorted(per)
-            out[name] = [(u, per[holds.get(u, u)]) for u in ts if holds.get(u, u) in per]
-        return write_line_set_curves(
+        write = lambda frames: write_line_set_curves(  # noqa: E731
             self.usd_path,
-            out,
+            frames,
             self.size,
             lambda t: self.seq.frame(t).camera,
             fps=self.seq.fps,
             up_axis=str(getattr(self.seq, "up_axis", "Y")),
         )
+        if self.store_dir is not None:
+            from .strokes.pipeline import _store_lock, load_stored_strokes
+
+            with _store_lock(self.store_dir):
+                out = {n: load_stored_strokes(self.store_dir / n) for n in self.names}
+                return write(out) if any(out.values()) else None
+        holds = self.holds or {}
+        out = {}
+        for name, per in self.strokes.items():
+            ts = list(times) if times is not None else sorted(per)
+            out[name] = [(u, per[holds.get(u, u)]) for u in ts if holds.get(u, u) in per]
+        return write(out)

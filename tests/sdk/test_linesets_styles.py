@@ -4,6 +4,8 @@ keyframe — with NPR line sets, and with the default model (slow: two keyframe 
 
 from __future__ import annotations
 
+import os
+
 import linestyle as ls
 import pytest
 from linestyle.linesets import LineSets, npr_line_sets
@@ -36,13 +38,32 @@ def test_npr_line_sets_keep_each_sets_style(seq, hero_style):
     assert near == {"hero": 10, "default": 10}
 
 
+#: The bundle the model tests run against: ``LINESTYLE_TEST_BUNDLE`` (a retrained model), else the
+#: shipped default.
+BUNDLE = os.environ.get("LINESTYLE_TEST_BUNDLE") or None
+#: ``model_fingerprint`` of the default bundle the reversed case was measured failing with (the
+#: model of bc9308f); any other bundle must pass it.
+MEASURED_FAILING = "9c661bbef53f7d06489b47897023eb5c76f6cea4b87dd7834ea38d6bb52f4cd8"
+
+
+def _fingerprint() -> str:
+    from linestyle.render import model_fingerprint
+
+    try:
+        return model_fingerprint(ls.load_model(BUNDLE))
+    except Exception:  # no bundle: the test itself reports it
+        return ""
+
+
 REVERSED = pytest.param(
     "all",
     marks=pytest.mark.xfail(
+        condition=_fingerprint() == MEASURED_FAILING,
         strict=True,
-        reason="measured 0/10 (ink >= 0.5) and 2/10 (>= 0.25) for the character: its all-families "
-        "drawing adds two ridge lines to its silhouettes, which the default model draws too faintly "
-        "to tell the styles apart (docs/linesets.md); the default set passes 10/10",
+        reason="measured 0/10 (ink >= 0.5) and 2/10 (>= 0.25) for the character with the default "
+        "model of bc9308f: its all-families drawing adds two ridge lines to its silhouettes, which "
+        "that model draws too faintly to tell the styles apart (docs/linesets.md); the default set "
+        "passes 10/10. Any other model (LINESTYLE_TEST_BUNDLE, a retrained default) must pass.",
     ),
 )
 
@@ -52,9 +73,9 @@ REVERSED = pytest.param(
 def test_default_model_line_sets_keep_each_sets_style(seq, hero_style):
     """The chamfer is over ink >= 0.25: the default model draws the denser families in light grey
     (ink 0.25..0.5), so at >= 0.5 its all-families layer loses them and sits nearer the
-    silhouettes (0/10 frames; docs/linesets.md)."""
+    silhouettes (0/10 frames; docs/linesets.md). ``LINESTYLE_TEST_BUNDLE=B`` tests bundle B."""
     set_style = "all" if hero_style == "silhouette" else "silhouette"
-    model = ls.load_model(threads=2)
+    model = ls.load_model(BUNDLE, threads=2)
     r = style_separation(
         seq, model, {"hero": hero_style, "default": set_style}, HERO, steps=50, threshold=0.25
     )

@@ -317,6 +317,7 @@ def render_command(
             preview,
             as_json,
             transparent,
+            stroke_reset,
         )
         return
     keys = None
@@ -490,6 +491,7 @@ def _render_line_sets(
     preview,
     as_json=False,
     transparent=False,
+    stroke_reset=48,
 ):
     """``render --line-sets``: composite + a layer per set, per frame (see linestyle.linesets_io)."""
     from ..errors import ConfigError
@@ -536,6 +538,7 @@ def _render_line_sets(
         "stroke_style": stroke_style,
         "svg": bool(svg),
         "boil": bool(boil) if (stroke_style or svg or usd_curves) else None,
+        "stroke_reset": int(stroke_reset) if (stroke_style or svg or usd_curves) else None,
         "size": list(size),
         "step": int(step),
         "camera": seq.camera_path,
@@ -545,6 +548,9 @@ def _render_line_sets(
     changed = check_manifest(out, settings, resume)
     if changed:
         log.warning("%s: re-rendering with changed settings (%s)", out, ", ".join(changed))
+        import shutil
+
+        shutil.rmtree(out / ".linestyle-cache" / "strokes", ignore_errors=True)
     write_manifest(out, settings)
     stats = RenderStats()
     todo = times
@@ -562,11 +568,23 @@ def _render_line_sets(
             click.echo(f"resume: {skipped} of {len(times)} frames already written", err=True)
     start = time.perf_counter()
     written = 0
+    replayed = 0
     if todo:
         holds = hold_times(seq, todo, step)
         needed = sorted(set(holds.values()))
         vector = None
         if stroke_style or svg or usd_curves:
+            # Chunk-safe stroke identity per set: each set's tracking restarts at its own anchors
+            # (its keyframes, every --stroke-reset drawn frames); a chunk replays from the earliest
+            # segment anchor of any set (strokes/coherence.py), so it equals one run.
+            from ..strokes.coherence import anchor_times, replay_times
+
+            grid = sorted(set(hold_times(seq, seq.time_codes, step).values()))
+            anchors = {
+                n: anchor_times(grid, per_set[n].times if not boil else (), stroke_reset)
+                for n in names
+            }
+            needed = sorted({t for n in names for t in replay_times(needed, grid, anchors[n])})
             vector = LineSetStrokes(
                 seq,
                 size,
@@ -578,6 +596,8 @@ def _render_line_sets(
                 renderer,
                 holds,
                 keyframes=per_set,
+                anchors=anchors,
+                store_dir=out / ".linestyle-cache" / "strokes" if usd_curves else None,
             )
         frames_iter = render_line_sets(
             seq,
@@ -600,6 +620,7 @@ def _render_line_sets(
                     bar.update(1)
         if vector is not None:
             vector.finish(todo)
+            replayed = len(vector.replayed)
     elapsed = time.perf_counter() - start
     if preview is not None:
         _write_preview(
@@ -614,6 +635,7 @@ def _render_line_sets(
             "frames": written,
             "line_sets": names,
             "skipped": len(times) - len(todo),
+            "replayed": replayed,
             "seconds": round(elapsed, 3),
             "usd_curves": str(usd_curves) if usd_curves else None,
             "settings": settings,

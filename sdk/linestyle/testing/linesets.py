@@ -120,6 +120,7 @@ def style_separation(
     size=(256, 256),
     steps: int = 50,
     threshold: float = 0.5,
+    also: tuple = (),
 ) -> dict:
     """The acceptance measurement of line sets with different keyframe styles.
 
@@ -130,7 +131,9 @@ def style_separation(
     NPR drawing in its own style and in the other style. Returns ``{"rows": [(t, set, d_own,
     d_other)], "wins": {set: frames nearer its own style}, "npr_wins": {…} (the same for NPR line
     sets drawn in the own styles), "frames": n, "keyframe": {set: (d_own, d_other)}, "layers":
-    {t: LineSetFrame}, "npr": {(style, t): LineSetFrame}, "keys": Keyframes}``.
+    {t: LineSetFrame}, "npr": {(style, t): LineSetFrame}, "keys": Keyframes}``; with ``also``
+    (more ink thresholds), ``"at": {threshold: {"rows", "wins", "npr_wins"}}`` for each of
+    ``threshold`` and ``also`` (one embedding and render, several measurements).
     """
     from ..keyframes import Keyframes
     from ..linesets import LineSets, embed_line_set, npr_line_sets, render_line_sets
@@ -157,22 +160,25 @@ def style_separation(
         f.time: f for f in render_line_sets(seq, model, sets, keys, size, [key_frame, *frames])
     }
     sel = {n: STYLES[s] for n, s in own.items()}
-    rows, wins, npr_wins = (
-        [],
-        dict.fromkeys(assignment.names, 0),
-        dict.fromkeys(assignment.names, 0),
-    )
-    for t in frames:
-        ref = npr_line_sets(seq, t, size, sets, sel)[0]
-        for name in assignment.names:
-            layer = layers[t].layers[name]
-            a = chamfer(layer, npr[(own[name], t)].layers[name], threshold)
-            b = chamfer(layer, npr[(other[name], t)].layers[name], threshold)
-            wins[name] += a < b
-            ra = chamfer(ref.layers[name], npr[(own[name], t)].layers[name], threshold)
-            rb = chamfer(ref.layers[name], npr[(other[name], t)].layers[name], threshold)
-            npr_wins[name] += ra < rb
-            rows.append((t, name, a, b))
+    refs = {t: npr_line_sets(seq, t, size, sets, sel)[0] for t in frames}
+
+    def measure(thr):
+        rows, wins = [], dict.fromkeys(assignment.names, 0)
+        npr_wins = dict.fromkeys(assignment.names, 0)
+        for t in frames:
+            for name in assignment.names:
+                layer = layers[t].layers[name]
+                mine, theirs = npr[(own[name], t)].layers[name], npr[(other[name], t)].layers[name]
+                a = chamfer(layer, mine, thr)
+                b = chamfer(layer, theirs, thr)
+                wins[name] += a < b
+                ref = refs[t].layers[name]
+                npr_wins[name] += chamfer(ref, mine, thr) < chamfer(ref, theirs, thr)
+                rows.append((t, name, a, b))
+        return {"rows": rows, "wins": wins, "npr_wins": npr_wins}
+
+    at = {float(thr): measure(thr) for thr in dict.fromkeys([threshold, *also])}
+    rows, wins, npr_wins = (at[float(threshold)][k] for k in ("rows", "wins", "npr_wins"))
     at_key = {
         n: (
             chamfer(layers[key_frame].layers[n], npr[(own[n], key_frame)].layers[n], threshold),
@@ -189,4 +195,5 @@ def style_separation(
         "layers": layers,
         "npr": npr,
         "keys": keys,
+        "at": at,
     }
