@@ -1,15 +1,17 @@
 """Edit-to-preview inside Blender: a new keyframe → the first frame and all 48 frames with Grease
 Pencil strokes, with the USD export cached (only the keyframe changed).
 
-    make bench-blender          (Python 3.13 with bpy 5.3; PYTHONPATH=sdk)
+    PYTHONPATH=sdk python3.13 bench/bench_blender.py      (bpy 5.3; or: make bench-blender)
 
 The scene is the tests' procedural character (armature + mesh, 9.6k vertices, 48 frames at 320x240,
-drawn at the model's 256 px). Warm-up: export, one keyframe, one full render (geometry maps and
-GeoNet features cached, as after an artist's first preview). Then, ``--repeats`` times: a new
-keyframe from the NPR preview (embedding, not timed here) and a render through the operator, timed
-until the first frame and until all 48 frames are in the Grease Pencil object (the main thread's
-timer applies them). The peer, in the same run: the SDK's own ``linestyle.render`` of the same 48
-frames with the same cache and keyframe (no vectorising, no Blender data).
+generated at the SDK's working frame 256x192). Warm-up: export, one keyframe, one full render
+(geometry maps, GeoNet features and motion vectors cached, as after an artist's first preview).
+Then, ``--repeats`` times: a new keyframe from the NPR preview (embedding, not timed) and a render
+through the operator with the keyframe appearance on (the default), timed until the first frame and
+until all 48 frames are in the Grease Pencil object (the main thread's timer applies them), in wall
+seconds and this process's CPU seconds (all threads), with each thread's CPU seconds (the model's
+generator thread; the stroke thread: vectorise + appearance restyle). The peer, in the same run: the
+model alone on the same 48 frames (same cache and keyframe; no strokes, no Blender data).
 Targets (issue 27, 2 cores): first frame ≤ 1 s after the embedding, 48 frames with strokes ≤ 8 s.
 """
 
@@ -28,6 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=0, help="ONNX Runtime threads (0: all cores)")
     args = ap.parse_args(argv)
     if importlib.util.find_spec("bpy") is None:
         print("bench_blender: skipped, needs the bpy module on Python 3.13 (make bench-blender)")
@@ -41,7 +44,9 @@ def main(argv=None) -> int:
     from linestyle_blender.shot import SESSION
 
     addon.register()
-    prefs.override(sdk_path=str(ROOT / "sdk"), embed_seconds=3.0, embed_steps=25)
+    prefs.override(
+        sdk_path=str(ROOT / "sdk"), embed_seconds=3.0, embed_steps=25, threads=args.threads
+    )
     scene, body, _ = demo_scene.build_scene(frames=48, resolution=(320, 240))
     s = scene.linestyle
     s.write_images = False  # the preview is the Grease Pencil object
@@ -67,22 +72,24 @@ def main(argv=None) -> int:
         t = time.perf_counter()
         bpy.ops.linestyle.render()
         job = jobs.current()
-        first = None
+        first = first_cpu = None
         while job.poll() is not None:
             if first is None and job.count >= 1:
-                first = time.perf_counter() - t
+                first, first_cpu = time.perf_counter() - t, time.process_time() - c
             time.sleep(0.002)
         assert job.error is None, job.error_text
-        total = time.perf_counter() - t
-        cpu.append(time.process_time() - c)
+        total, cpu = time.perf_counter() - t, time.process_time() - c
         frames = bpy.data.objects[ops.RESULT].data.layers[ops.RESULT_LAYER].frames
         assert len(frames) == 48 and all(len(f.drawing.curve_offsets) > 1 for f in frames)
-        return first if first is not None else total, total, dict(ops.last_render_stats)
+        stats = dict(ops.last_render_stats)
+        assert stats["appearance"], "the keyframe appearance was not used"
+        if first is None:
+            first, first_cpu = total, cpu
+        return first, first_cpu, total, cpu, stats
 
-    cpu: list[float] = []
     add_keyframe(["contours"], 1)
     t0 = time.perf_counter()
-    render()  # warm-up: geometry of all 48 frames
+    render()  # warm-up: geometry and motion of all 48 frames
     warm_s = time.perf_counter() - t0
     exports = SESSION.exports
     styles = [
@@ -90,54 +97,65 @@ def main(argv=None) -> int:
         (["contours"], 1),
         (["contours", "suggestive"], 1),
     ]
-    cpu.clear()
-    firsts, totals, peers, vec, peer_cpu = [], [], [], [], []
-    import linestyle as ls
+    rows: dict[str, list] = {k: [] for k in ("first", "first_cpu", "total", "cpu", "gen", "str")}
+    peers, peer_cpu = [], []
     from linestyle_blender import engine
 
     for i in range(args.repeats):
         add_keyframe(*styles[i % len(styles)])
-        first, total, stats = render()
-        firsts.append(first)
-        totals.append(total)
-        vec.append(stats.get("vectorise_s", 0.0))
+        first, first_cpu, total, cpu, stats = render()
+        for k, v in zip(
+            rows,
+            (first, first_cpu, total, cpu, stats["generate_cpu_s"], stats["strokes_cpu_s"]),
+            strict=True,
+        ):
+            rows[k].append(v)
         keys = engine.keyframes_from(s)
+        work = engine.working_size(SESSION.seq, SESSION.model, ops._frame_size(scene))
         t, c = time.perf_counter(), time.process_time()
-        for _ in ls.render(SESSION.seq, SESSION.model, keys, renderer=engine.RENDERER, batch=1):
+        for _ in engine.working_drawings(
+            SESSION.seq, SESSION.model, keys, work, list(SESSION.seq.time_codes)
+        ):
             pass
         peers.append(time.perf_counter() - t)
         peer_cpu.append(time.process_time() - c)
     assert SESSION.exports == exports, "the shot was re-exported although only keyframes changed"
-    med = statistics.median
-    print(f"scene: {len(body.data.vertices)} vertices, 48 frames, model {SESSION.model.size}")
+    med = {k: statistics.median(v) for k, v in rows.items()}
+    import os
+
+    print(
+        f"scene: {len(body.data.vertices)} vertices, 48 frames at 320x240, working frame "
+        f"{stats['work'][0]}x{stats['work'][1]} (model {SESSION.model.size[0]}), ONNX Runtime "
+        f"threads {SESSION.model.threads}"
+    )
     print(
         f"export (Blender USD exporter + override layer, cold): {export_s:.2f} s; "
         f"first full render (cold geometry): {warm_s:.1f} s; re-exports after: 0"
     )
+    hdr = f"step (median of {args.repeats})"
+    print(f"{hdr:52s} {'wall s':>8s} {'CPU s':>8s} {'target':>8s}")
     print(
-        f"{'step (median of ' + str(args.repeats) + ')':44s} {'wall s':>8s} {'CPU s':>8s} "
-        f"{'target':>8s}"
+        f"{'first frame in Blender after the embedding':52s} {med['first']:8.2f} "
+        f"{med['first_cpu']:8.2f} {1.0:8.2f}"
     )
     print(
-        f"{'first frame in Blender after the embedding':44s} {med(firsts):8.2f} {'':>8s} {1.0:8.2f}"
-    )
-    print(
-        f"{'48 frames with Grease Pencil strokes':44s} {med(totals):8.2f} {med(cpu):8.2f} "
+        f"{'48 frames with Grease Pencil strokes':52s} {med['total']:8.2f} {med['cpu']:8.2f} "
         f"{8.0:8.2f}"
     )
-    print(f"{'  of which strokes (vectorise + appearance)':44s} {med(vec):8.2f}")
+    print(f"{'  generator thread (model + shot)':52s} {'':>8s} {med['gen']:8.2f}")
+    print(f"{'  stroke thread (vectorise + appearance restyle)':52s} {'':>8s} {med['str']:8.2f}")
     print(
-        f"{'peer: linestyle.render 48 frames (no GP)':44s} {med(peers):8.2f} {med(peer_cpu):8.2f}"
+        f"{'peer: the model alone, same 48 frames (no strokes)':52s} "
+        f"{statistics.median(peers):8.2f} {statistics.median(peer_cpu):8.2f}"
     )
     print(
-        f"ratio add-on / peer: {med(totals) / med(peers):.2f}  "
-        "(shared 2-core machine; see the load average)"
+        f"ratio add-on / peer (wall): {med['total'] / statistics.median(peers):.2f}; "
+        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
     )
-    import os
-
     print(
-        f"load average: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (CPU s = this "
-        "process's CPU time, all threads: on an idle machine the wall time is at least CPU/cores)"
+        "CPU s = this process's CPU time, all threads. The two threads overlap: on an idle "
+        f"machine the 48 frames need at least max(CPU / cores, stroke thread) = "
+        f"{max(med['cpu'] / (os.cpu_count() or 1), med['str']):.2f} s."
     )
     return 0
 

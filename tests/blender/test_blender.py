@@ -410,41 +410,66 @@ def _frame(folder, t):
     return 1.0 - np.asarray(Image.open(Path(folder) / f"frame.{t:04d}.png").convert("L")) / 255.0
 
 
-def test_render_8_frames_follows_the_mesh(addon, scene, tmp_path):
+def _follows_the_mesh(addon, scene, tmp_path, frames):
+    """Each rendered frame (PNG at the scene's render size, and the Grease Pencil result read back
+    through the camera) has its ink on Blender's own object mask; the SDK's coverage at the working
+    frame matches Blender's mask there. Returns the IoU per frame."""
     from PIL import Image
     from scipy import ndimage
 
+    ls = _sdk()
+    s = scene.linestyle
+    session = addon.shot.SESSION
+    seq, model = session.seq, session.model
+    image = addon.ops._image_size(scene)
+    work = addon.engine.working_size(seq, model, addon.ops._frame_size(scene))
+    assert abs(work[0] / work[1] - image[0] / image[1]) < 0.02  # the scene's aspect
+    result = bpy.data.objects[addon.ops.RESULT]
+    assert result.parent == scene.camera
+    gp_frames = {f.frame_number: f for f in result.data.layers[addon.ops.RESULT_LAYER].frames}
+    assert set(frames) <= set(gp_frames)
+    cache = addon.engine.geometry(seq, model, work)
+    hide = [o for o in scene.objects if o.type == "GREASEPENCIL"]
+    ious = []
+    for t in frames:
+        drawing = _frame(s.output_dir, t)
+        assert drawing.shape == (image[1], image[0])  # the scene's render size
+        assert len(gp_frames[t].drawing.curve_offsets) - 1 > 0
+        sdk_mask = cache.maps(float(t))[1] > 0  # depth > 0: covered by the mesh
+        assert sdk_mask.shape == (work[1], work[0])
+        mask_png = tmp_path / f"mask{t}-{work[0]}.png"
+        demo_scene.render_mask(scene, str(mask_png), work, t, hide=hide)
+        ious.append(_iou(sdk_mask, np.asarray(Image.open(mask_png))[..., 3] > 127))
+        full_png = tmp_path / f"mask{t}-{image[0]}.png"
+        demo_scene.render_mask(scene, str(full_png), image, t, hide=hide)
+        near = ndimage.binary_dilation(np.asarray(Image.open(full_png))[..., 3] > 127, iterations=3)
+        ink = drawing > 0.5
+        assert ink.sum() > 50
+        assert (ink & near).sum() / ink.sum() > 0.97, f"frame {t}: ink off the mesh"
+        # The Grease Pencil strokes, projected back through the camera at the render size.
+        back = addon.gp.sketch_strokes(
+            result, t, seq.frame(t).camera, image, scene.camera.matrix_world, ls.strokes.Stroke
+        )
+        gp_ink = ls.strokes.rasterise(back, image) > 0.5
+        assert gp_ink.sum() > 50
+        assert (gp_ink & near).sum() / gp_ink.sum() > 0.97, f"frame {t}: Grease Pencil off the mesh"
+        assert _iou(gp_ink, ink) > 0.5, f"frame {t}: the PNG and the Grease Pencil differ"
+    return ious
+
+
+def test_render_8_frames_follows_the_mesh(addon, scene, tmp_path):
     # The strokes as generated (the appearance restyle is covered by the style test below).
     job = _render(
         addon, scene, FRAMES_8, write_svg=True, write_usd_curves=True, use_appearance=False
     )
     s = scene.linestyle
     assert job.count == 8 and "rendered 8 frames" in s.status
-    session = addon.shot.SESSION
-    seq, model = session.seq, session.model
-    result = bpy.data.objects[addon.ops.RESULT]
-    assert result.parent == scene.camera
-    frames = {f.frame_number: f for f in result.data.layers[addon.ops.RESULT_LAYER].frames}
-    assert sorted(frames) == FRAMES_8
-    cache = addon.engine.geometry(seq, model)
-    hide = [o for o in scene.objects if o.type == "GREASEPENCIL"]
-    ious = []
+    stats = addon.ops.last_render_stats
+    assert stats["work"] == [256, 192]  # 320x240 at the model's density
+    assert stats["worker_frames"] > 0 and stats["worker_cpu_s"] > 0  # the second process drew
     for t in FRAMES_8:
-        drawing = _frame(s.output_dir, t)
-        assert drawing.shape == (192, 256)  # the 320x240 frame at the model's 256 px width
         assert (Path(s.output_dir) / f"frame.{t:04d}.svg").is_file()
-        n_strokes = len(frames[t].drawing.curve_offsets) - 1
-        assert n_strokes > 0
-        x0, y0, x1, y1 = addon.engine.crop_box(seq, model, float(t), addon.ops._frame_size(scene))
-        sdk_mask = cache.maps(float(t))[1][y0:y1, x0:x1] > 0  # depth > 0: covered by the mesh
-        mask_png = tmp_path / f"mask{t}.png"
-        demo_scene.render_mask(scene, str(mask_png), (256, 192), t, hide=hide)
-        blender_mask = np.asarray(Image.open(mask_png))[..., 3] > 127
-        ious.append(_iou(sdk_mask, blender_mask))
-        ink = drawing > 0.5
-        near = ndimage.binary_dilation(blender_mask, iterations=3)
-        assert ink.sum() > 50
-        assert (ink & near).sum() / ink.sum() > 0.97, f"frame {t}: ink off the mesh"
+    ious = _follows_the_mesh(addon, scene, tmp_path, FRAMES_8)
     print("silhouette IoU per frame:", np.round(ious, 4).tolist())
     assert min(ious) >= 0.98, f"silhouette IoU per frame: {np.round(ious, 4).tolist()}"
     from pxr import Usd
@@ -454,6 +479,48 @@ def test_render_8_frames_follows_the_mesh(addon, scene, tmp_path):
     assert sorted(prim.GetAttribute("points").GetTimeSamples()) == FRAMES_8
     s.write_svg = s.write_usd_curves = False
     s.use_appearance = True
+
+
+def test_tracking_runs_start_at_the_current_frame(addon):
+    """The current frame is drawn first and tracked forward; the frames before it are tracked
+    backward from it (seeded with it, not shown twice); every frame is shown once."""
+    plan = addon.engine.plan_runs
+    times = [float(t) for t in range(1, 49)]
+    holds = {t: t for t in times}
+    runs = plan(times, 21.0, holds)
+    assert runs[0][0] == (21.0, [21.0]) and [h for h, _ in runs[0]] == times[20:]
+    assert runs[1][0] == (21.0, []) and [h for h, _ in runs[1][1:]] == times[:20][::-1]
+    # At the start of the shot: the forward part in two runs of similar length.
+    runs = plan(times, 1.0, holds)
+    assert [len(r) for r in runs] == [24, 25] and runs[1][0] == (24.0, [])
+    for first in (1.0, 21.0, 48.0):
+        shown = [t for run in plan(times, first, holds) for _, ts in run for t in ts]
+        assert sorted(shown) == times
+    # On twos: a held drawing is drawn once and shown on both frames.
+    holds2 = {t: t - (t - 1) % 2 for t in times}
+    runs = plan(times, 22.0, holds2)
+    assert runs[0][0] == (21.0, [21.0, 22.0])
+    assert sorted(t for run in runs for _, ts in run for t in ts) == times
+
+
+def test_a_16_9_scene_renders_16_9_frames_that_follow_the_mesh(addon, scene, tmp_path):
+    """The working frame follows the scene's aspect (not a crop of the model's square): a 16:9
+    scene gives 16:9 frames at its render size, generated at 256x144."""
+    r = scene.render
+    before = (r.resolution_x, r.resolution_y, scene.linestyle.output_dir)
+    r.resolution_x, r.resolution_y = 384, 216
+    scene.linestyle.output_dir = str(tmp_path / "wide")
+    try:
+        frames = [3, 21, 45]
+        _render(addon, scene, frames, use_appearance=False)
+        assert addon.ops.last_render_stats["work"] == [256, 144]
+        assert addon.ops.last_render_stats["image"] == [384, 216]
+        ious = _follows_the_mesh(addon, scene, tmp_path, frames)
+        print("16:9 silhouette IoU per frame:", np.round(ious, 4).tolist())
+        assert min(ious) >= 0.98, f"silhouette IoU per frame: {np.round(ious, 4).tolist()}"
+    finally:
+        r.resolution_x, r.resolution_y, scene.linestyle.output_dir = before
+        scene.linestyle.use_appearance = True
 
 
 def _chamfer(a, b):
@@ -487,22 +554,22 @@ def test_keyframe_style_is_used(addon, scene, tmp_path):
         _render(addon, scene, FRAMES_8)
         renders[name] = {t: _frame(out, t) for t in FRAMES_8}
         assert addon.ops.last_render_stats["appearance"]  # redrawn in the learned appearance
-    seq, model = session.seq, session.model
+    seq = session.seq
     wins = {name: 0 for name in styles}
     table = []
+    image = addon.ops._image_size(scene)
     for t in FRAMES_8:
-        x0, y0, x1, y1 = addon.engine.crop_box(seq, model, float(t), addon.ops._frame_size(scene))
         refs = {}
         for name, (families, level) in styles.items():
             lines = ls.npr.extract(
                 seq,
                 float(t),
-                size=model.size,
+                size=image,
                 lines=families,
                 levels={f: level for f in families if f != "contours"} or None,
                 renderer="embree",
             )
-            refs[name] = draw(lines)[y0:y1, x0:x1]
+            refs[name] = draw(lines)
         for name, other in (("silhouette", "all"), ("all", "silhouette")):
             own = _chamfer(renders[name][t], refs[name])
             cross = _chamfer(renders[name][t], refs[other])

@@ -22,7 +22,7 @@ def register() -> None:
 
 
 def unregister() -> None:
-    from . import jobs
+    from . import jobs, workers
     from .shot import SESSION
 
     job = jobs.current()
@@ -32,3 +32,4 @@ def unregister() -> None:
     for cls in reversed(_classes):
         bpy.utils.unregister_class(cls)
     SESSION.close()
+    workers.close()

@@ -47,19 +47,6 @@ def pixel_size_at(camera, size, depth) -> np.ndarray:
     return np.full_like(np.asarray(depth, float), per) if camera.orthographic else per * depth
 
 
-def frame_crop(camera, square, frame_size) -> tuple[int, int, int, int]:
-    """Pixel box (x0, y0, x1, y1) of the Blender frame (aspect of ``frame_size``) inside the model's
-    ``square`` render (conformed by fitting, so the frame lies inside it)."""
-    ls, rs, bs, ts = camera.window(square)
-    lf, rf, bf, tf = camera.window(frame_size)
-    w, h = square
-    x0 = round((lf - ls) / (rs - ls) * w)
-    x1 = round((rf - ls) / (rs - ls) * w)
-    y0 = round((ts - tf) / (ts - bs) * h)
-    y1 = round((ts - bf) / (ts - bs) * h)
-    return max(0, x0), max(0, y0), min(w, x1), min(h, y1)
-
-
 # ---- objects -----------------------------------------------------------------------------------
 def ink_material():
     mat = bpy.data.materials.get(INK_MATERIAL)

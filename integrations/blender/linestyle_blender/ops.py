@@ -10,7 +10,7 @@ from pathlib import Path
 
 import bpy
 
-from . import engine, gp, jobs, prefs
+from . import engine, gp, jobs, prefs, workers
 from .host import HostError, sdk
 from .shot import ADDON_TAG, SESSION
 
@@ -58,8 +58,16 @@ def _distance(scene) -> float:
 
 
 def _frame_size(scene) -> tuple[float, float]:
+    """The Blender frame's shape (its aspect, with the pixel aspect)."""
     r = scene.render
     return (r.resolution_x * r.pixel_aspect_x, r.resolution_y * r.pixel_aspect_y)
+
+
+def _image_size(scene) -> tuple[int, int]:
+    """The scene's render size in pixels (resolution × percentage)."""
+    r = scene.render
+    pct = r.resolution_percentage / 100.0
+    return (max(16, round(r.resolution_x * pct)), max(16, round(r.resolution_y * pct)))
 
 
 def _shot_and_model(scene):
@@ -439,19 +447,29 @@ class LINESTYLE_OT_render(_Base, bpy.types.Operator):
             usd_curves=s.write_usd_curves,
             appearance=s.use_appearance,
             times=times,
+            image_size=_image_size(scene),
         )
         started = time.perf_counter()
+        worker = workers.get() if prefs.get().stroke_worker else None
 
         def work(job):
             job.stats = engine.render_frames(
-                job, seq, model, keys if len(keys) else None, first, out_dir, frame_size, **opts
+                job,
+                seq,
+                model,
+                keys if len(keys) else None,
+                first,
+                out_dir,
+                frame_size,
+                worker=worker,
+                **opts,
             )
 
         def apply(event):
-            _, t, strokes, cam = event
+            _, t, strokes, cam, work = event
             if result_ob is not None and strokes is not None:
                 drawing = gp.fresh_drawing(result_ob, RESULT_LAYER, int(round(t)))
-                gp.write_strokes(drawing, strokes, cam, model.size, distance)
+                gp.write_strokes(drawing, strokes, cam, work, distance)
             job.count += 1
             s.progress = 100.0 * job.count / max(total, 1)
             s.status = f"rendering: {job.count}/{total} frames"

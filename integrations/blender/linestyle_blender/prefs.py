@@ -39,6 +39,12 @@ class LINESTYLE_AddonPreferences(bpy.types.AddonPreferences):
     embed_steps: bpy.props.IntProperty(
         name="Embedding steps", description="Most L-BFGS iterations", default=40, min=0, max=1000
     )
+    stroke_worker: bpy.props.BoolProperty(
+        name="Stroke worker process",
+        description="Vectorise and restyle part of the frames in a second Python process (uses a "
+        "second core; off: all stroke work in Blender's process)",
+        default=True,
+    )
 
     def draw(self, context):
         layout = self.layout
@@ -48,13 +54,21 @@ class LINESTYLE_AddonPreferences(bpy.types.AddonPreferences):
         row.prop(self, "threads")
         row.prop(self, "embed_seconds")
         row.prop(self, "embed_steps")
+        layout.prop(self, "stroke_worker")
 
 
 class _Defaults:
     """The preferences' defaults, when the add-on runs without a preferences entry (scripts)."""
 
     def __init__(self):
-        for name in ("sdk_path", "model_path", "threads", "embed_seconds", "embed_steps"):
+        for name in (
+            "sdk_path",
+            "model_path",
+            "threads",
+            "embed_seconds",
+            "embed_steps",
+            "stroke_worker",
+        ):
             setattr(self, name, LINESTYLE_AddonPreferences.bl_rna.properties[name].default)
 
 

@@ -335,11 +335,16 @@ class Session:
             )
         fp = fingerprint(scene)
         if force or fp != self.fingerprint or self.seq is None:
-            folder = self.ensure_folder() / "shot"
+            # A new folder per export: pxr keeps a layer it has opened (the previous Sequence
+            # holds it), so the same path opened again would show the previous export.
+            folder = self.ensure_folder() / f"shot{self.exports + 1}"
+            previous = Path(self.shot).parent if self.shot is not None else None
             self.shot, self.camera, self.export_seconds = export_scene(scene, folder)
             self.exports += 1
             self.seq = linestyle.open_stage(self.shot, camera=self.camera)
             self.fingerprint = fp
+            if previous is not None and previous != folder:
+                shutil.rmtree(previous, ignore_errors=True)
             log.info("exported %s in %.2f s", self.shot, self.export_seconds)
         return self.seq
 
