@@ -108,6 +108,8 @@ def cost(args, shots: dict) -> dict:
         }
         cpu_ratio = med["two"][0] / med["one"][0]
         wall_ratio = med["two"][1] / med["one"][1]
+        # the fastest run of each: contention on a shared machine only ever adds time
+        best = {k: min(r[0] for r in v) / n for k, v in runs.items()}
         print(f"\n{label}")
         print(f"  {'case':30s} {'CPU s/frame':>12s} {'wall s/frame':>13s}  CPU runs")
         for k, title in (
@@ -123,7 +125,10 @@ def cost(args, shots: dict) -> dict:
                     f"{name} {getattr(st, name) / n:.3f}" for name in ("maps", "geonet", "generate")
                 )
             )
-        print(f"  ratio two / one: CPU {cpu_ratio:.2f}, wall {wall_ratio:.2f}  (target <= 1.6)")
+        print(
+            f"  ratio two / one: CPU {cpu_ratio:.2f} (fastest runs {best['two'] / best['one']:.2f}),"
+            f" wall {wall_ratio:.2f}  (target <= 1.6)"
+        )
         results[label] = {"runs": runs, "cpu_ratio": cpu_ratio, "wall_ratio": wall_ratio}
         if args.profile:
             for k, (keys, s) in cases.items():
@@ -208,7 +213,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--bundle", type=Path, default=None, help="default: the bundled model")
     p.add_argument("--threads", type=int, default=1, help="ONNX Runtime threads (cost: 1)")
-    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--frames", type=int, default=8, help="frames per cost run")
     p.add_argument("--steps", type=int, default=50, help="L-BFGS steps per keyframe embedding")
     p.add_argument("--cost", action="store_true")
