@@ -117,7 +117,7 @@ def cases(lines):
     return out
 
 
-def run_shot(name, stage_path, model, t0, size, figures, embed_steps):
+def run_shot(name, stage_path, model, t0, size, figures, embed_steps, only=()):
     seq = ls.open_stage(stage_path)
     times = [t for t in seq.time_codes if t0 <= t <= t0 + 12]
     maps = {t: ls.geometry_maps(seq, t, size=size) for t in times}
@@ -131,6 +131,8 @@ def run_shot(name, stage_path, model, t0, size, figures, embed_steps):
     results = {}
     sheet = []
     for case, strokes in cases(lines).items():
+        if only and case not in only:
+            continue
         key = rasterise(strokes, size)
         t_e = time.perf_counter()
         z, rep = model.embed(key, maps[t0], steps=embed_steps, time_budget=30.0)
@@ -140,15 +142,18 @@ def run_shot(name, stage_path, model, t0, size, figures, embed_steps):
         prev = None
         gen, out, out_strokes, inputs, cost = {}, {}, {}, {}, []
         for t in times:
-            t1 = time.perf_counter()
+            t1, c1 = time.perf_counter(), time.process_time()
             gen[t] = model.generate(g[t], z, maps[t].data)
-            t2 = time.perf_counter()
-            mv = motion(prev, t) if prev is not None else None
+            tg, cg = time.perf_counter() - t1, time.process_time() - c1
+            tm = time.perf_counter()
+            mv = motion(prev, t) if prev is not None else None  # stroke identity needs them
+            t2, c2 = time.perf_counter(), time.process_time()
+            tm = t2 - tm
             st = styler.drawing(gen[t], mv, t)
             out[t] = rasterise(st, size, styler.darkness)
-            t3 = time.perf_counter()
+            t3, c3 = time.perf_counter(), time.process_time()
             out_strokes[t], inputs[t] = st, styler.last_input
-            cost.append((t2 - t1, t3 - t2))
+            cost.append((tg, t3 - t2, cg, c3 - c2, tm))
             prev = t
         row = {
             "learned": app.summary(),
@@ -195,6 +200,9 @@ def run_shot(name, stage_path, model, t0, size, figures, embed_steps):
         c = np.array(cost)
         row["generate_ms_median"] = round(1e3 * float(np.median(c[:, 0])), 1)
         row["style_ms_median_256"] = round(1e3 * float(np.median(c[:, 1])), 1)
+        row["motion_ms_median"] = round(1e3 * float(np.median(c[1:, 4])), 1)
+        row["generate_cpu_ms_median"] = round(1e3 * float(np.median(c[:, 2])), 1)
+        row["style_cpu_ms_median_256"] = round(1e3 * float(np.median(c[:, 3])), 1)
         big = [
             s.replace(
                 points=s.points * (1080 / size[1]) + [(1920 - 1080) / 2, 0],
@@ -202,12 +210,14 @@ def run_shot(name, stage_path, model, t0, size, figures, embed_steps):
             )
             for s in out_strokes[times[-1]]
         ]
-        tb = []
+        tb, cb = [], []
         for _ in range(3):
-            t1 = time.perf_counter()
+            t1, c1 = time.perf_counter(), time.process_time()
             rasterise(big, (1920, 1080))
             tb.append(time.perf_counter() - t1)
+            cb.append(time.process_time() - c1)
         row["raster_ms_median_1080p"] = round(1e3 * float(np.median(tb)), 1)
+        row["raster_cpu_ms_median_1080p"] = round(1e3 * float(np.median(cb)), 1)
         results[case] = row
         print(name, case, json.dumps(row), flush=True)
         if figures:
@@ -234,6 +244,59 @@ def run_shot(name, stage_path, model, t0, size, figures, embed_steps):
     return results
 
 
+def acceptance(rows: dict) -> list[str]:
+    """One line per acceptance point of issue 24 for one shot: the numbers and met / NOT MET."""
+
+    def verdict(ok):
+        return "met" if ok else "NOT MET"
+
+    lines = []
+    at = ("t0+6", "t0+12")
+    for w in (1, 2.5, 4, 6):
+        r = rows.get(f"width {w:g}")
+        if r:
+            got = [r[k]["width"] for k in at if k in r]
+            # against the keyframe's own measured width (the measure reads a drawn 2.5 px as 2.26)
+            ok = all(abs(g / r["key_width"] - 1) <= 0.15 for g in got)
+            lines.append(
+                f"width {w:g}: keyframe {r['key_width']}, t0+6/t0+12 {got} (±15 %) {verdict(ok)}"
+            )
+    r = rows.get("taper")
+    if r:
+        got = [r[k].get("taper_5pct") for k in at if k in r]
+        ok = all(g is not None and g <= 0.35 for g in got)
+        lines.append(f"taper@5%: {got} (≤ 0.35) {verdict(ok)}")
+    r = rows.get("dashes 8/5")
+    if r:
+        per = [r[k]["dash_period"] for k in at if k in r]
+        duty = [r[k]["dash_duty"] for k in at if k in r]
+        ok = all(abs(p / 13 - 1) <= 0.2 for p in per) and all(abs(d - 8 / 13) <= 0.1 for d in duty)
+        lines.append(f"dashes: period {per} (13 ±20 %), duty {duty} (0.62 ±0.1) {verdict(ok)}")
+    for style in ("jaggy", "brushy"):
+        r = rows.get(style)
+        if r:
+            got = [r[k].get("nearer_own_style") for k in at if k in r]
+            ok = all(isinstance(g, float) and g >= 0.8 for g in got)
+            lines.append(f"wobble {style}: nearer own style {got} (≥ 0.8) {verdict(ok)}")
+    fl = {c: r["flicker_ratio"] for c, r in rows.items()}
+    lines.append(
+        f"flicker styled/generated: {fl} (≤ 1.2) {verdict(all(v <= 1.2 for v in fl.values()))}"
+    )
+    cpu = np.median([r["style_cpu_ms_median_256"] for r in rows.values()])
+    wall = np.median([r["style_ms_median_256"] for r in rows.values()])
+    big = np.median([r["raster_cpu_ms_median_1080p"] for r in rows.values()])
+    bigw = np.median([r["raster_ms_median_1080p"] for r in rows.values()])
+    gen = np.median([r["generate_ms_median"] for r in rows.values()])
+    mot = np.median([r["motion_ms_median"] for r in rows.values()])
+    lines.append(
+        f"cost per frame: vectorise + restyle + raster at 256² {cpu:.0f} ms CPU / {wall:.0f} ms "
+        f"wall, + motion vectors {mot:.0f} ms wall (≤ 100 in all) {verdict(wall + mot <= 100)}; "
+        f"raster 1920×1080 {big:.0f} ms CPU / {bigw:.0f} ms wall (≤ 300) {verdict(bigw <= 300)};"
+        f" generation {gen:.0f} ms wall (peer)"
+    )
+    return lines
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--shot", choices=["spot", "procedural", "both"], default="both")
@@ -241,6 +304,12 @@ def main() -> None:
     ap.add_argument("--embed-steps", type=int, default=20)
     ap.add_argument("--figures", action="store_true")
     ap.add_argument("--json", type=Path, default=None, help="write all numbers here")
+    ap.add_argument(
+        "--cases",
+        type=lambda v: [c.strip() for c in v.split(",") if c.strip()],
+        default=[],
+        help="only these keyframes, comma-separated (e.g. 'jaggy,dashes 8/5'); default: all",
+    )
     args = ap.parse_args()
     model = ls.load_model(threads=1)
     size = tuple(model.size)
@@ -254,6 +323,7 @@ def main() -> None:
             size,
             args.figures,
             args.embed_steps,
+            args.cases,
         )
     if args.shot in ("procedural", "both"):
         with tempfile.TemporaryDirectory() as tmp:
@@ -264,8 +334,11 @@ def main() -> None:
             except ImportError:
                 path = procedural_shot(Path(tmp) / "torus.usda")
             out["procedural"] = run_shot(
-                "procedural", path, model, args.t0, size, args.figures, args.embed_steps
+                "procedural", path, model, args.t0, size, args.figures, args.embed_steps, args.cases
             )
+    for name, rows in out.items():
+        for line in acceptance(rows):
+            print(f"ACCEPT {name}: {line}", flush=True)
     if args.json:
         args.json.write_text(json.dumps(out, indent=1))
 

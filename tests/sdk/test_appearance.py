@@ -329,3 +329,76 @@ def test_faint_generated_drawings_are_vectorised_whole():
     out = styler.drawing(generic(6) * 0.45, None, 6.0)
     assert sum(s.length for s in out) >= 0.9 * sum(s.length for s in vectorise(generic(6)))
     assert medial_width(rasterise(out, SIZE)) == pytest.approx(medial_width(key), rel=0.15)
+
+
+def test_a_line_fading_along_its_length_is_one_stroke():
+    # The model's lines are often crisp on one side of a shape and grey on the other: each line
+    # is cut at half its own ink level, not at one level for the whole frame.
+    from linestyle.strokes.appearance import generated_strokes, line_ink
+
+    x = np.linspace(30.0, 226.0, 200)
+    line = Stroke(np.column_stack([x, 128 + 20 * np.sin(x / 30.0)]), 1.5)
+    fade = np.clip((x - 30.0) / 196.0, 0, 1)  # ink 1 at the left end, 0.3 at the right
+    drawing = rasterise([line], SIZE) * np.interp(
+        np.arange(256) + 0.5, x, 1.0 - 0.7 * fade, left=1.0, right=0.3
+    )[None, :].astype(np.float32)
+    assert len([s for s in vectorise(drawing, threshold=0.5) if s.length >= 20]) != 1 or (
+        max(s.length for s in vectorise(drawing, threshold=0.5)) < 0.8 * line.length
+    )  # a fixed ½ loses the grey half
+    strokes = generated_strokes(drawing)
+    assert max(s.length for s in strokes) >= 0.95 * line.length
+    # A drawing at full ink is cut exactly as at ½ ...
+    crisp = rasterise([Stroke(p, 2.5) for p in shapes(0)], SIZE)
+    assert np.array_equal(line_ink(crisp) >= 0.5, crisp >= 0.5)
+    # ... and two 1-px lines 3 px apart stay two lines.
+    pair = rasterise([Stroke(np.column_stack([x, y + 0.0 * x]), 1.0) for y in (100.3, 103.3)], SIZE)
+    assert len([s for s in generated_strokes(pair) if s.length >= 100]) == 2
+
+
+def test_registration_offset_of_the_keyframe_is_not_style():
+    # A keyframe traced 3 px beside the generic lines (a hand, or other lines than the model
+    # draws): the later frames' lines stay about as near their generic lines as with a keyframe
+    # traced on them, not bent by the offset (before: +0.95 px, mean over the line).
+    def deviation(offset):
+        key_strokes = []
+        for p in shapes(0):
+            t = np.gradient(p, axis=0)
+            n = np.column_stack([-t[:, 1], t[:, 0]]) / np.linalg.norm(t, axis=1, keepdims=True)
+            key_strokes.append(Stroke(p + offset * n, 2.0))
+        app = learn_appearance(rasterise(key_strokes, SIZE), generic(0))
+        styler = AppearanceStyler({0.0: app}, SIZE)
+        for t in (0, 3, 6):
+            out = styler.style(float(t), vectorise(generic(t)))
+        lines = styler.last_input
+        dev = np.linalg.norm(_centred(out)[..., :2] - _centred(lines)[..., :2], axis=-1).mean(1)
+        return float(np.median(dev[np.array([s.length for s in lines]) >= 20]))
+
+    assert deviation(3.0) <= deviation(0.0) + 0.5
+
+
+def test_dashes_on_a_closed_line_move_with_it():
+    # A dashed closed loop whose length is no multiple of the period: its start is rolled to
+    # where the last start went, and the dashes must not jump by (length mod period).
+    from linestyle.strokes.coherence import warp_points
+
+    frames = [_rotating(t) for t in range(7)]
+    key = rasterise(sum((dash_stroke(Stroke(p, 2.0), 8, 5.5) for p in shapes(0)), []), SIZE)
+    app = learn_appearance(key, frames[0])
+    assert app.dashed
+    styler = AppearanceStyler({0.0: app}, SIZE)
+    forward = _rotation_field(1.5)
+    previous, moved = None, []
+    for t, f in enumerate(frames):
+        out = styler.style(float(t), vectorise(f), None if t == 0 else forward)
+        centres = {}  # stroke id → its dashes' middle points
+        for s in out:
+            centres.setdefault(s.id.split(".")[0], []).append(s.points[len(s.points) // 2])
+        if previous is not None:
+            for sid, pts in centres.items():
+                if sid in previous:  # each last dash, moved, against the nearest dash now
+                    p = warp_points(np.array(previous[sid]), forward)
+                    d = np.linalg.norm(p[:, None] - np.array(pts)[None], axis=-1).min(axis=1)
+                    moved.append(d)
+        previous = centres
+    moved = np.concatenate(moved[len(centres) :])  # frame 1 takes up the keyframe's phase
+    assert np.quantile(moved, 0.95) <= 1.5

@@ -75,7 +75,9 @@ __all__ = [
     "appearances_of",
     "apply_envelope",
     "dash_stroke",
+    "generated_strokes",
     "learn_appearance",
+    "line_ink",
     "orient",
     "pen_strokes",
 ]
@@ -87,6 +89,7 @@ PIECE_LENGTH = 64.0  # px: longest K-NN training piece (render pieces are cut th
 MIN_STROKE = 20.0  # px: strokes measured for width and taper
 AMPLIFICATIONS = ("none", "rotate", "rotate+mirror", "rotate+mirror+reverse")
 ROTATIONS = 24  # amplification angles (every 15°): a keyframe has few lines, shots rotate freely
+REGISTRATION_SIGMA = 10.0  # px: offsets slower than this (Gaussian σ along the line) are not style
 RASTER_DIRECTION = (np.sqrt(0.5), np.sqrt(0.5))  # left-to-right, top-to-bottom
 
 
@@ -113,16 +116,39 @@ def _dense(stroke: Stroke, step: float = 1.0):
     return pts, thick, grid, tan
 
 
-def ink_threshold(drawing: np.ndarray) -> float:
-    """The vectorisation threshold of a generated drawing: ½, lowered smoothly (× (q/0.6)²) for a
-    faint drawing whose typical line ink q (the 90th percentile of pixels above 0.1) is under
-    0.6, down to 0.2. A model's drawing can be grey along whole lines: a fixed ½ breaks them into
-    fragments (a crisp drawing keeps ½: lower, nearby lines merge at junctions)."""
-    d = np.asarray(drawing, dtype=np.float32)
-    v = d[d > 0.1]
-    if v.size < 16:
-        return 0.5
-    return float(np.clip(0.5 * min(1.0, float(np.quantile(v, 0.9)) / 0.6) ** 2, 0.2, 0.5))
+LINE_WINDOW = 9  # px: window of the local line-ink level (a line's centre is within reach)
+LINE_FLOOR = 0.25  # ink under half of this is never line (the model's grey haze)
+
+
+def line_ink(drawing: np.ndarray) -> np.ndarray:
+    """A generated drawing with each line scaled to its own ink level, to vectorise at ½.
+
+    The model draws lines whose ink varies along them (a silhouette crisp on one side, grey on
+    the other): any one threshold for the whole frame either breaks the grey parts into
+    fragments or merges nearby crisp lines. Each pixel is divided by the largest ink within
+    ``LINE_WINDOW`` px (at least ``LINE_FLOOR``), so every line is cut at half *its own* level
+    (its full width at half maximum); a drawing whose lines reach full ink is cut at ½ exactly
+    as before, and pixels between two nearby lines keep their level relative to those lines (a
+    thin anti-aliased line whose centre pixels reach only 0.6 is cut at 0.3: it stays whole)."""
+    from scipy import ndimage
+
+    d = np.clip(np.nan_to_num(np.asarray(drawing, dtype=np.float32)), 0.0, None)
+    if d.ndim != 2:
+        return d
+    level = ndimage.maximum_filter(d, size=LINE_WINDOW, mode="constant")
+    return np.clip(d / np.maximum(level, LINE_FLOOR), 0.0, 1.0)
+
+
+def generated_strokes(drawing: np.ndarray) -> list[Stroke]:
+    """The strokes of a generated drawing (:func:`line_ink`, cut at ½); [] for an empty one."""
+    from .vectorise import vectorise
+
+    try:
+        return vectorise(line_ink(drawing), threshold=0.5)
+    except DrawingError:
+        if np.asarray(drawing).ndim != 2:
+            raise
+        return []
 
 
 def orient(strokes: Sequence[Stroke], direction) -> list[Stroke]:
@@ -521,18 +547,12 @@ def learn_appearance(
     from scipy import ndimage
     from scipy.spatial import cKDTree
 
-    from .vectorise import vectorise
-
     if isinstance(keyframe, np.ndarray) and size is None:
         size = (keyframe.shape[1], keyframe.shape[0])
     if isinstance(generic, np.ndarray):
         if size is None:
             size = (generic.shape[1], generic.shape[0])
-        try:
-            generic = np.asarray(generic, dtype=np.float32)
-            generic = vectorise(generic, threshold=ink_threshold(generic))
-        except DrawingError:
-            generic = []
+        generic = generated_strokes(generic)
     generic = [g for g in generic if g.length > 0]
     artist, ink, known = _artist_strokes(keyframe, size)
     size = (ink.shape[1], ink.shape[0])
@@ -691,8 +711,13 @@ def learn_appearance(
             tb = run[tcnt[run] > 0]
             w = np.interp(bins, tb, tsum[tb] / tcnt[tb]) if tb.size else np.full(len(bins), width)
             base = gp[bins]
-            art = base + d[:, None] * gn[bins]
+            art = base + d[:, None] * gn[bins]  # where the artist's line is (dash sampling)
             jit.append(d - ndimage.gaussian_filter1d(d, 4.0, mode="nearest"))
+            # The style is the wobble about the generic line; the slow part of the offset is
+            # registration (a keyframe drawn over other lines than G(g_t0, z*) draws, a hand
+            # that traces a little beside the line), which would bend every later line.
+            wob = d - ndimage.gaussian_filter1d(d, REGISTRATION_SIGMA, mode="nearest")
+            styled = base + wob[:, None] * gn[bins]
             # Dash pattern: the keyframe's ink sampled along the artist sub-curve.
             fine = np.arange(b0, b1 + 1e-9, 0.5)
             fx = np.interp(fine, bins, art[:, 0])
@@ -730,7 +755,7 @@ def learn_appearance(
                 if hi - lo < 4:
                     continue
                 src = np.column_stack([base[lo:hi], gth[bins[lo:hi]]])
-                tgt = np.column_stack([art[lo:hi], w[lo:hi]])
+                tgt = np.column_stack([styled[lo:hi], w[lo:hi]])
                 pieces_src.append(src)
                 pieces_tgt.append(tgt)
                 piece_line.append(n_runs)
@@ -776,6 +801,19 @@ def _resample_to(stroke: Stroke, n: int) -> np.ndarray:
     return resample([stroke], n)[0]
 
 
+def _warp(points: np.ndarray, filled) -> np.ndarray:
+    """Points moved by a motion field already filled (:func:`linestyle.metrics.fill_motion`)."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if filled is None or len(points) == 0:
+        return points.copy()
+    from scipy import ndimage
+
+    coords = np.stack([points[:, 1] - 0.5, points[:, 0] - 0.5])
+    dx = ndimage.map_coordinates(filled[..., 0], coords, order=1, mode="nearest")
+    dy = ndimage.map_coordinates(filled[..., 1], coords, order=1, mode="nearest")
+    return points + np.column_stack([dx, dy])
+
+
 def _carried_phase(state: dict, stroke: Stroke, phase0: float, period: float, motion) -> float:
     """The dash phase of a tracked stroke, carried along it from frame to frame.
 
@@ -783,13 +821,11 @@ def _carried_phase(state: dict, stroke: Stroke, phase0: float, period: float, mo
     stroke grows or shrinks at that end between frames), the last frame's start, moved with the
     motion vectors, is found on this frame's stroke at arc s* and the phase shifted by s*, so the
     dashes stay where they were on the surface instead of sliding."""
-    from .coherence import warp_points
-
     old = state.get("dash_start")
     phase = state.get("dash_phase", phase0)
     pts = stroke.points
     if old is not None and len(pts) >= 2:
-        p = warp_points(np.asarray(old, np.float64)[None], motion)[0]
+        p = _warp(np.asarray(old, np.float64)[None], motion)[0]
         seg = np.diff(pts, axis=0)
         ln = np.maximum((seg**2).sum(axis=1), 1e-12)
         u = np.clip(((p - pts[:-1]) * seg).sum(axis=1) / ln, 0.0, 1.0)
@@ -800,6 +836,11 @@ def _carried_phase(state: dict, stroke: Stroke, phase0: float, period: float, mo
         if k == 0 and u[0] == 0.0:  # before the start: the stroke grew there
             t0 = seg[0] / np.sqrt(ln[0])
             s_star = float(min((p - pts[0]) @ t0, 0.0))
+        # A closed line's start is rolled to where its last start went: just after it (s* ≈ 0)
+        # or just before it (s* ≈ the whole length) — the latter is a short step back, not a
+        # step forward by the length (which would shift the pattern by length mod period).
+        if np.linalg.norm(pts[-1] - pts[0]) <= 1.0 and s_star > 0.5 * arc[-1]:
+            s_star -= arc[-1]
         if d[k] <= 4.0 + 0.05 * arc[-1]:
             phase = float(np.mod(phase - s_star, period))
     state["dash_phase"] = phase
@@ -941,6 +982,12 @@ class AppearanceStyler:
     def style(self, t: float, strokes: Sequence[Stroke], motion=None) -> list[Stroke]:
         """Track and restyle one frame's strokes (in time order); ``motion`` maps the previous
         frame's pixels to this one's. Sets :attr:`darkness` to the frame's ink level."""
+        if motion is not None:
+            from ..metrics import fill_motion
+
+            # Filled once: tracking, settling and every dash phase warp points with it (each
+            # warp would otherwise fill the field again — the distance transform of the frame).
+            motion = fill_motion(np.asarray(motion, dtype=np.float32))
         w = self.weights(t)
         lead = int(np.argmax(w))
         strokes = orient([s for s in strokes if len(s) >= 1], self.appearances[lead].direction)
@@ -986,14 +1033,7 @@ class AppearanceStyler:
     # -- the Restyler interface (what RenderStrokes drives) -------------------------------------
     def drawing(self, drawing: np.ndarray, motion=None, t: float | None = None) -> list[Stroke]:
         """Vectorise one generated frame and restyle it at time ``t`` (an empty frame → [])."""
-        from .vectorise import vectorise
-
-        try:
-            strokes = vectorise(drawing, threshold=ink_threshold(drawing))
-        except DrawingError:
-            if np.asarray(drawing).ndim != 2:
-                raise
-            strokes = []
+        strokes = generated_strokes(drawing)
         return self.style(self.times[0] if t is None else float(t), strokes, motion)
 
     def restart(self, segment: int = 0) -> None:
