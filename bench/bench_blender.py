@@ -70,13 +70,15 @@ def main(argv=None) -> int:
     def render():
         c = time.process_time()
         t = time.perf_counter()
+        main_cpu = time.thread_time()
         bpy.ops.linestyle.render()
+        main_cpu = time.thread_time() - main_cpu  # the operator itself (fingerprint, job start)
         job = jobs.current()
-        first = first_cpu = None
-        while job.poll() is not None:
+        first = None
+        while job.poll() is not None:  # as Blender's timer does, every POLL_SECONDS (50 ms)
             if first is None and job.count >= 1:
-                first, first_cpu = time.perf_counter() - t, time.process_time() - c
-            time.sleep(0.002)
+                first = time.perf_counter() - t
+            time.sleep(jobs.POLL_SECONDS)
         assert job.error is None, job.error_text
         total, cpu = time.perf_counter() - t, time.process_time() - c
         frames = bpy.data.objects[ops.RESULT].data.layers[ops.RESULT_LAYER].frames
@@ -84,8 +86,11 @@ def main(argv=None) -> int:
         stats = dict(ops.last_render_stats)
         assert stats["appearance"], "the keyframe appearance was not used"
         if first is None:
-            first, first_cpu = total, cpu
-        return first, first_cpu, total, cpu, stats
+            first = total
+        # The first frame's critical path in CPU s: the operator on the main thread, then its
+        # generation, then its strokes (the other threads work on later frames meanwhile).
+        path = main_cpu + stats["first_generate_cpu_s"] + stats["first_strokes_cpu_s"]
+        return first, path, total, cpu + stats["worker_cpu_s"], stats
 
     add_keyframe(["contours"], 1)
     t0 = time.perf_counter()
@@ -97,7 +102,8 @@ def main(argv=None) -> int:
         (["contours"], 1),
         (["contours", "suggestive"], 1),
     ]
-    rows: dict[str, list] = {k: [] for k in ("first", "first_cpu", "total", "cpu", "gen", "str")}
+    keys_ = ("first", "first_cpu", "total", "cpu", "gen", "str", "worker", "wframes")
+    rows: dict[str, list] = {k: [] for k in keys_}
     peers, peer_cpu = [], []
     from linestyle_blender import engine
 
@@ -106,7 +112,16 @@ def main(argv=None) -> int:
         first, first_cpu, total, cpu, stats = render()
         for k, v in zip(
             rows,
-            (first, first_cpu, total, cpu, stats["generate_cpu_s"], stats["strokes_cpu_s"]),
+            (
+                first,
+                first_cpu,
+                total,
+                cpu,
+                stats["generate_cpu_s"],
+                stats["strokes_cpu_s"],
+                stats["worker_cpu_s"],
+                stats["worker_frames"],
+            ),
             strict=True,
         ):
             rows[k].append(v)
@@ -143,19 +158,24 @@ def main(argv=None) -> int:
         f"{8.0:8.2f}"
     )
     print(f"{'  generator thread (model + shot)':52s} {'':>8s} {med['gen']:8.2f}")
-    print(f"{'  stroke thread (vectorise + appearance restyle)':52s} {'':>8s} {med['str']:8.2f}")
+    print(f"{'  stroke thread (vectorise + restyle, run forward)':52s} {'':>8s} {med['str']:8.2f}")
+    label = f"  stroke worker process ({med['wframes']:.0f} frames, run backward)"
+    print(f"{label:52s} {'':>8s} {med['worker']:8.2f}")
     print(
         f"{'peer: the model alone, same 48 frames (no strokes)':52s} "
         f"{statistics.median(peers):8.2f} {statistics.median(peer_cpu):8.2f}"
     )
+    cores = os.cpu_count() or 1
     print(
         f"ratio add-on / peer (wall): {med['total'] / statistics.median(peers):.2f}; "
-        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
+        f"load average {os.getloadavg()[0]:.1f} on {cores} cores"
     )
+    bound = max(med["cpu"] / cores, med["gen"], med["str"], med["worker"])
     print(
-        "CPU s = this process's CPU time, all threads. The two threads overlap: on an idle "
-        f"machine the 48 frames need at least max(CPU / cores, stroke thread) = "
-        f"{max(med['cpu'] / (os.cpu_count() or 1), med['str']):.2f} s."
+        "CPU s: first frame = its critical path (operator on the main thread + its generation + "
+        "its strokes); 48 frames = this process (all threads) + the stroke worker. On an idle "
+        f"{cores}-core machine the 48 frames need at least max(CPU / cores, busiest thread) = "
+        f"{bound:.2f} s."
     )
     return 0
 

@@ -338,6 +338,8 @@ def render_frames(
                     drawing = draw(h)
                     if h in seeds:
                         kept[h] = drawing
+                if key == 0:
+                    stats["first_generate_cpu_s"] = time.thread_time() - c0
                 lane_run = previous.get(lane)
                 mv = None
                 if apps and run is None and lane_run is not None:
@@ -417,6 +419,7 @@ def render_frames(
                 job.emit(("frame", float(t), strokes if vectors else None, cams[t], work))
                 if stats["first_frame_s"] is None:
                     stats["first_frame_s"] = time.perf_counter() - t0
+                    stats["first_strokes_cpu_s"] = c_strokes + time.thread_time() - c1
             c_strokes += time.thread_time() - c1
     finally:
         stop.set()
