@@ -169,6 +169,10 @@ def styles(args, shot: Path) -> bool:
             r["keys"].save(save / f"{tag}.keyframes.json")
             _sheet(save / f"{tag}.png", r["layers"], r["npr"], own, other, [0.0, 3.0, 12.0])
         print(f"\n{key}  ({took:.0f} s incl. embedding both sets, {args.steps} L-BFGS steps)")
+        for name, (a, b) in r["keyframe"].items():
+            print(
+                f"  at the keyframe (ink >= {thresholds[0]:g}), {name}: d(own) {a:.2f}  d(other) {b:.2f}"
+            )
         for thr in thresholds:
             m = r["at"][thr]
             print(f"  ink >= {thr:g}")
@@ -190,7 +194,10 @@ def styles(args, shot: Path) -> bool:
     for line in summary:
         print("  " + line)
     for thr in thresholds:
-        print(f"  ink >= {thr:g}: {'MET' if verdict[thr] else 'NOT MET'} for both assignments")
+        print(
+            f"  ink >= {thr:g}: "
+            + ("MET (every set, both assignments)" if verdict[thr] else "NOT MET")
+        )
     return verdict[thresholds[0]]
 
 
