@@ -481,3 +481,29 @@ def test_normalisation_from_provenance_and_dataset_manifest(tmp_path):
     assert norm["clip"] == [-2.0, 2.0] and norm["percentile"] == 95.0
     assert norm["training_shots"] == {"spot": {"dwkr": 0.5}}
     assert str(data / "manifest.json") in norm["source"]
+
+
+@pytest.mark.slow
+def test_map_gated_generator_exports_with_its_gradient(tmp_path):
+    """Issue 22: a generator with map gates (non-zero, so the code moves them) exports, passes
+    the parity check and its embedding gradient follows the gates."""
+    from linestyle_export.bundle import export_checkpoint
+    from linestyle_export.checkpoint import save_checkpoint
+    from linestyle_training.configs import get_config
+    from linestyle_training.networks import build_networks
+
+    config = get_config("tiny", ["map_gates=true", "w_family=1"])
+    nets = build_networks(config, seed=0)
+    with torch.no_grad():
+        nets.generator.map_gate.weight.normal_(0.0, 3.0)
+    ckpt = save_checkpoint(tmp_path / "gated.pt", config, nets, 0, {"data": "none"})
+    bundle = export_checkpoint(ckpt, tmp_path / "bundle")
+    manifest = json.loads((bundle / "manifest.json").read_text())
+    assert manifest["parity"]["ok"], manifest["parity"]
+    _, loaded = load_checkpoint(ckpt)
+    report = check_parity(bundle, loaded, config, seed=99)
+    assert report["generator"]["max_abs"] <= FORWARD_TOL
+    assert report["embed_grad"]["rel_error"] <= GRADIENT_TOL
+    # the family probe is training-only: not an input or initialiser of any graph
+    model = load_model(bundle, threads=1)
+    assert "family" not in json.dumps(model.manifest["graphs"])
