@@ -599,7 +599,7 @@ def test_cancel_stops_within_one_frame(addon, scene):
     job.wait(120)
     assert job.cancelled and job.error is None
     assert job.count < 48
-    assert job.emitted_after_cancel == 0, "frames were still produced after Cancel"
+    assert max(job.emit_times) < job.cancelled_at, "frames were still produced after Cancel"
     gaps = np.diff([job.started_at, *job.emit_times])
     stop = job.finished_at - job.cancelled_at
     assert stop <= 1.5 * float(gaps.max()) + 0.25, (

@@ -45,10 +45,10 @@ class Job:
         self.error: BaseException | None = None
         self.error_text = ""
         self.cancelled_at: float | None = None
-        self.emitted_after_cancel = 0
         self.finished_at: float | None = None
         self.started_at = 0.0
         self._cancel = threading.Event()
+        self._lock = threading.Lock()
         self._queue: queue.Queue = queue.Queue()
         self._thread: threading.Thread | None = None
         self.status = ""
@@ -66,11 +66,14 @@ class Job:
             raise Cancelled
 
     def emit(self, event) -> None:
-        self.emit_times.append(time.perf_counter())
-        self.emitted += 1
-        if self._cancel.is_set():
-            self.emitted_after_cancel += 1
-        self._queue.put(event)
+        """Queue ``event`` for the main thread; raise :class:`Cancelled` once the job is cancelled
+        (atomically with :meth:`cancel`: nothing is handed over after Cancel)."""
+        with self._lock:
+            if self._cancel.is_set():
+                raise Cancelled
+            self.emit_times.append(time.perf_counter())
+            self.emitted += 1
+            self._queue.put(event)
 
     def _run(self) -> None:
         try:
@@ -103,9 +106,10 @@ class Job:
         return self
 
     def cancel(self) -> None:
-        if not self._cancel.is_set():
-            self.cancelled_at = time.perf_counter()
-            self._cancel.set()
+        with self._lock:
+            if not self._cancel.is_set():
+                self.cancelled_at = time.perf_counter()
+                self._cancel.set()
 
     @property
     def alive(self) -> bool:
