@@ -19,8 +19,9 @@ TORCH := torch==2.13.0
 .PHONY: demo test test-min test-slow test-blender blender-extension bench bench-blender lint format docs clean
 
 # Blender: the `bpy` module from PyPI runs only on the Python that Blender ships (3.13 for 5.3).
-# The first Python 3.13 found: on PATH, else a pyenv-installed 3.13 (CI images keep it there).
-BLENDER_PYTHON ?= $(or $(shell command -v python3.13 2>/dev/null),$(lastword $(wildcard $(shell pyenv root 2>/dev/null)/versions/3.13*/bin/python3.13)),python3.13)
+# The first Python 3.13 that runs: on PATH, else a pyenv-installed 3.13 (CI images keep it there;
+# pyenv's shim on PATH refuses when 3.13 is not the selected version).
+BLENDER_PYTHON ?= $(or $(shell for p in python3.13 $$(pyenv root 2>/dev/null)/versions/3.13*/bin/python3.13; do $$p -c 'import sys; assert sys.version_info[:2] == (3, 13)' 2>/dev/null && { command -v $$p; break; }; done),python3.13)
 BPY := bpy==5.3.0
 BLENDER_VENV ?= .venv-blender
 BLPY := $(BLENDER_VENV)/bin/python
