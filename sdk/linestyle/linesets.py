@@ -773,20 +773,9 @@ def set_lines(seq, t: float, size, assignment: SetAssignment, chosen, renderer="
     if not len(frame.faces):
         return labels, vbuf, {nm: LineSet.empty(size) for nm in names}
     ctx = FrameContext(frame, for_sequence(seq), seq.cache)
-    ordered = [
-        f
-        for f in (
-            "contours",
-            "boundaries",
-            "suggestive",
-            "ridges",
-            "valleys",
-            "apparent",
-            "creases",
-            "materials",
-        )
-        if f in families
-    ]
+    from .npr.extract import LINE_CHOICES
+
+    ordered = [f for f in LINE_CHOICES if f in families]  # the extractor's own family order
     curves = family_curves(ctx, ordered)
     levels = curve_levels(ctx, curves)
     face_set = assignment.face_labels(frame, seq.cache)
