@@ -534,21 +534,25 @@ def _architecture(config: Config, gates: bool = True) -> dict:
 
 
 def _load_states(nets, states: dict, allow_missing: tuple[str, ...] = ()) -> None:
+    """Load each network's state; keys starting with ``allow_missing`` may be absent. StyleNet's
+    training-only family probe is dropped when this config has none, and may be absent when the
+    checkpoint had none (it starts untrained)."""
+    probe = "family_head."
     for name, state in states.items():
         module = getattr(nets, name, None)
         if module is None:
             continue
-        if getattr(module, "family_head", 1) is None:  # a training-only probe this config lacks
-            state = {k: v for k, v in state.items() if not k.startswith("family_head.")}
-        if getattr(module, "family_head", None) is not None and not any(
-            k.startswith("family_head.") for k in state
-        ):
-            allow_missing = (*allow_missing, "family_head.")
-        if not allow_missing:
+        allowed = allow_missing
+        if hasattr(module, "family_head"):
+            if module.family_head is None:
+                state = {k: v for k, v in state.items() if not k.startswith(probe)}
+            elif not any(k.startswith(probe) for k in state):
+                allowed = (*allowed, probe)
+        if not allowed:
             module.load_state_dict(state)
             continue
         result = module.load_state_dict(state, strict=False)
-        missing = [k for k in result.missing_keys if not k.startswith(allow_missing)]
+        missing = [k for k in result.missing_keys if not k.startswith(allowed)]
         if missing or result.unexpected_keys:
             raise RuntimeError(
                 f"{name}: checkpoint does not match (missing {missing}, "
