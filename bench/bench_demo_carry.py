@@ -56,7 +56,9 @@ def main(argv=None) -> None:
     p.add_argument("--window", type=int, default=6)
     args = p.parse_args(argv)
     bundles = [args.model] + ([args.peer] if args.peer else [])
-    print("| bundle | keyframe | frames within window | nearer own keyframe | failing (t, own, other) |")
+    print(
+        "| bundle | keyframe | frames within window | nearer own keyframe | failing (t, own, other) |"
+    )
     print("|---|---|---|---|---|")
     for b in bundles:
         r = measure(b, args.window)

@@ -266,7 +266,15 @@ def before_after_figure(path, seq, model, t, target, z0, z_star) -> None:
         m = ls.geometry_maps(seq, tb, size=model.size)
         g = model.encode_geometry(m)
         ref = target if tb == t else compose(ls.npr.layers(seq, tb, model.size), "sc1-rv1-ar1")
-        tiles = [ref, model.generate(g, z0, m.data), model.generate(g, z_star, m.data)]
+        from linestyle.selection import bands_for
+
+        kw = bands_for(model, seq, tb)
+        z0_full = model.full_code(z0, model.selection_weights(z_star))
+        tiles = [
+            ref,
+            model.generate(g, z0_full, m.data, **kw),
+            model.generate(g, z_star, m.data, **kw),
+        ]
         pad = np.ones((model.size[1], 4), np.float32)
         row = np.concatenate([x for tile in tiles for x in (1 - tile, pad)][:-1], axis=1)
         rows.append(row)
@@ -330,13 +338,27 @@ def main(argv=None) -> None:
     from linestyle.embed import prepare_drawing, training_stroke_width
 
     prepared = prepare_drawing(target, training_stroke_width(model.size))
-    z0 = model.encode_style(prepared, maps.data)
+    kw = {}
+    if model.selection is not None:
+        # a bundle with line selection embeds z against what the selected NPR bands leave
+        # (linestyle.selection); the peers below optimise that same residual target
+        from linestyle.selection import frame_bands
+
+        kw = {"bands": frame_bands(seq, args.frame, model.size)}
+        weights = model.selection.fit(prepared, kw["bands"])
+        prepared = model.selection.residual(prepared, weights, kw["bands"])
+        print(
+            f"line selection: bands {np.flatnonzero(weights >= 0.5).tolist()} selected; z is "
+            f"embedded against the residual ({100 * prepared.sum() / max(target.sum(), 1e-6):.0f} % "
+            "of the ink)"
+        )
+    z0 = model.encode_style(prepared, maps.data, **kw)[: model.net_z_dim]
     # sessions created before anything is timed (their set-up is no part of an evaluation)
     g = model.encode_geometry(maps.data)
     model.embed_loss_and_grad(g, z0.reshape(-1), prepared, maps.data)
     model.embed_loss(g, z0.reshape(-1), prepared, maps.data)
     c0 = cpu_seconds()
-    ref_z, ref = model.embed(target, maps, steps=300, tolerance=0.0)
+    ref_z, ref = model.embed(target, maps, steps=300, tolerance=0.0, **kw)
     ref_cpu_ms = 1000 * (cpu_seconds() - c0) / max(ref.evaluations, 1)
     reference = ref.final_loss
     if args.figure is not None:
@@ -401,7 +423,7 @@ def main(argv=None) -> None:
         ),
         (
             "gradient-free CMA-ES",
-            lambda: model.embed(target, maps, method="gradient-free", steps=60)[1],
+            lambda: model.embed(target, maps, method="gradient-free", steps=60, **kw)[1],
         ),
     ]:
         if run is None:
@@ -423,7 +445,7 @@ def main(argv=None) -> None:
         )
     # the interactive case: what a fixed budget reaches (median over repeats)
     at_budget = [
-        model.embed(target, maps, steps=300, tolerance=0.0, time_budget=budget)[1]
+        model.embed(target, maps, steps=300, tolerance=0.0, time_budget=budget, **kw)[1]
         for _ in range(args.repeats)
     ]
     budget_loss = statistics.median(r.final_loss for r in at_budget)

@@ -284,6 +284,7 @@ def export_bundle(
     optimize: bool = True,  # onnxscript's optimiser on every graph (smaller files, slower export)
     seed: int = 0,
     code_prior: float | None = None,  # Model.embed's default code-manifold prior (issue 22 (b))
+    line_selection: bool = False,  # codes carry NPR line selection (linestyle.selection, issue 22)
 ) -> Path:
     """Export ``networks`` (a ``Networks`` module of ``config``) as a bundle at ``out``.
 
@@ -385,6 +386,8 @@ def export_bundle(
         )
         if code_prior:
             manifest["embedding"]["code_prior"] = float(code_prior)
+        if line_selection:
+            manifest["style_code"] = selection_table(config.z_dim, config.resolution)
         manifest["files"] = {
             p.name: _sha256(p) for p in sorted(work.iterdir()) if p.name != MANIFEST
         }
@@ -532,3 +535,31 @@ def export_checkpoint(checkpoint: str | os.PathLike, out: str | os.PathLike, **k
     provenance.setdefault("checkpoint", str(Path(checkpoint)))
     kwargs.setdefault("step", networks.step)
     return export_bundle(config, networks, out, provenance=provenance, **kwargs)
+
+
+def selection_table(z_dim: int, resolution: int = 256) -> dict:
+    """The manifest's ``style_code`` table of a bundle whose codes carry line selection; the
+    coverage tolerance is 2 px at 256² (anti-aliasing and small offsets), scaled with the
+    resolution, at least 1 px."""
+    from linestyle.selection import Selection
+
+    tolerance = max(1.0, 2.0 * int(resolution) / 256.0)
+    return {"selection": Selection(offset=int(z_dim), tolerance=tolerance).as_manifest()}
+
+
+def enable_line_selection(bundle: str | os.PathLike) -> Path:
+    """Give an exported bundle folder line selection (:mod:`linestyle.selection`): its manifest
+    gains ``style_code.selection``; graphs, weights and codes are unchanged (presets get the
+    selection their names give when loaded). The bundle's fingerprint changes, so keyframes
+    embedded with it before are re-embedded. The manifest is replaced atomically."""
+    from linestyle.imaging import atomic_write
+
+    root = Path(bundle)
+    path = root / MANIFEST
+    if not path.is_file():
+        raise OutputError(f"{root}: not a bundle folder (no {MANIFEST}); export one first")
+    manifest = json.loads(path.read_text())
+    manifest["style_code"] = selection_table(int(manifest["z_dim"]), int(manifest["resolution"]))
+    with atomic_write(path) as handle:
+        handle.write((json.dumps(manifest, indent=2) + "\n").encode())
+    return root

@@ -60,6 +60,13 @@ EXPORT_MODULES = ("torch", "onnx", "onnxscript")
     help="Default weight of the embedding's code-manifold prior, recorded in the manifest "
     "(Model.embed's code_prior; 0/absent: off).",
 )
+@click.option(
+    "--line-selection/--no-line-selection",
+    default=False,
+    show_default=True,
+    help="Style codes also carry NPR line selection (13 weights after z, fitted at embedding; "
+    "linestyle.selection): a keyframe's line families carry to every frame.",
+)
 @click.option("--no-check", is_flag=True, help="Skip the parity check against torch.")
 @click.option("-q", "--quiet", is_flag=True, help="Only errors.")
 def main(
@@ -71,6 +78,7 @@ def main(
     noise: str,
     no_gradient: bool,
     code_prior: float | None,
+    line_selection: bool,
     no_check: bool,
     quiet: bool,
 ) -> None:
@@ -128,6 +136,7 @@ def main(
             gradient=not no_gradient,
             check=not no_check,
             code_prior=code_prior,
+            line_selection=line_selection,
         )
         if not quiet:
             from linestyle.model import load_model

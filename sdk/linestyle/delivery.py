@@ -180,7 +180,10 @@ def generate_tiled(model, maps: np.ndarray, z: np.ndarray, g_tiles=None) -> np.n
     crops = crop_tiles(maps, origins, tile)
     if g_tiles is None and getattr(model, "uses_geometry", True):
         g_tiles = model.encode_geometry(crops)
-    zz = np.repeat(np.asarray(z, np.float32)[None], len(origins), 0)
+    # the generator's part of the code: line selection is drawn on the whole frame by the caller
+    z = np.asarray(z, np.float32).reshape(-1)
+    z = z[: getattr(model, "net_z_dim", z.size)]
+    zz = np.repeat(z[None], len(origins), 0)
     out = model.generate(g_tiles, zz, crops if getattr(model, "needs_maps", True) else None)
     out = np.asarray(out, np.float32).reshape(len(origins), tile, tile)
     return blend_tiles(out, origins, tile_weights(origins, work, tile), work)[:h, :w]

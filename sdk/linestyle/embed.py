@@ -135,15 +135,16 @@ def redraw_at_width(drawing: np.ndarray, width: float) -> np.ndarray:
     return rasterise(strokes, (d.shape[1], d.shape[0]))
 
 
-def keyframe_appearance(model, drawing: np.ndarray, maps, z: np.ndarray):
+def keyframe_appearance(model, drawing: np.ndarray, maps, z: np.ndarray, bands=None):
     """The stroke appearance of a keyframe drawing: paired with G(g_t0, z*), the model's own
     drawing at that frame (:func:`linestyle.strokes.appearance.learn_appearance`)."""
     from .strokes.appearance import learn_appearance
 
     data = maps.data if hasattr(maps, "data") else np.asarray(maps, dtype=np.float32)
     g = model.encode_geometry(data) if getattr(model, "uses_geometry", True) else None
+    kw = {"bands": bands} if bands is not None else {}
     generic = model.generate(
-        g, np.asarray(z, np.float32), data if getattr(model, "needs_maps", True) else None
+        g, np.asarray(z, np.float32), data if getattr(model, "needs_maps", True) else None, **kw
     )
     return learn_appearance(np.clip(np.asarray(drawing, np.float32), 0, 1), generic)
 
@@ -159,8 +160,14 @@ def embed(
     population: int | None = None,
     seed: int = 0,
     code_prior: float | None = None,
+    bands=None,
 ) -> tuple[np.ndarray, EmbedReport]:
     """Embed ``drawing`` (H,W, ink = 1) drawn over ``maps`` (GeometryMaps or (6,H,W)) into z.
+
+    With a bundle that has line selection (``model.selection``, :mod:`linestyle.selection`) the
+    code is ``[z | w]``: the selection weights ``w`` are fitted on the frame's ``bands``
+    (:func:`linestyle.selection.frame_bands`, required then) and z is embedded against the part of
+    the drawing the selected bands do not draw.
 
     Parameters
     ----------
@@ -195,24 +202,46 @@ def embed(
         )
     target = prepare_drawing(target, training_stroke_width(model.size))
     start = time.perf_counter()
+    selection = getattr(model, "selection", None)
+    weights = None
+    if selection is not None:
+        if bands is None:
+            from .errors import BundleError
+
+            raise BundleError(
+                f"the model {model.path} fits each keyframe's line selection on the frame's NPR "
+                "lines: pass bands=linestyle.selection.frame_bands(seq, t, model.size)"
+            )
+        bands = np.asarray(bands, np.float32)
+        weights = selection.fit(target, bands)
+        target = selection.residual(target, weights, bands)
     g = model.encode_geometry(data) if getattr(model, "uses_geometry", True) else None
-    z0 = np.asarray(model.encode_style(target, data), dtype=np.float32).reshape(-1)
+    z0 = (
+        model.encode_style(target, data)
+        if selection is None
+        else model.encode_style(target, data, bands)
+    )
+    z0 = np.asarray(z0, dtype=np.float32).reshape(-1)
+    z0 = z0[: getattr(model, "net_z_dim", z0.size)]
     if method == "stylenet":
         loss0 = float(model.embed_loss(g, z0, target, data))
         took = time.perf_counter() - start
-        return z0, EmbedReport("stylenet", loss0, loss0, [loss0], [took], [1], 1, took)
-    if method == "gradient":
-        if not getattr(model, "has_gradient", True):
-            log.warning("this bundle has no gradient graph; embedding gradient-free instead")
-            method = "gradient-free"
-        else:
-            prior = _code_prior(model, code_prior)
-            return _lbfgs(model, g, z0, target, data, steps, time_budget, tolerance, start, prior)
-    if method == "gradient-free":
-        return _cma(model, g, z0, target, data, steps, time_budget, population, seed, start)
-    raise ValueError(
-        f"unknown embedding method {method!r}; use gradient, gradient-free or stylenet"
-    )
+        z, report = z0, EmbedReport("stylenet", loss0, loss0, [loss0], [took], [1], 1, took)
+    elif method == "gradient" and not getattr(model, "has_gradient", True):
+        log.warning("this bundle has no gradient graph; embedding gradient-free instead")
+        z, report = _cma(model, g, z0, target, data, steps, time_budget, population, seed, start)
+    elif method == "gradient":
+        prior = _code_prior(model, code_prior)
+        z, report = _lbfgs(model, g, z0, target, data, steps, time_budget, tolerance, start, prior)
+    elif method == "gradient-free":
+        z, report = _cma(model, g, z0, target, data, steps, time_budget, population, seed, start)
+    else:
+        raise ValueError(
+            f"unknown embedding method {method!r}; use gradient, gradient-free or stylenet"
+        )
+    if weights is not None:
+        z = np.concatenate([np.asarray(z, np.float32).reshape(-1), weights]).astype(np.float32)
+    return z, report
 
 
 class CodePrior:

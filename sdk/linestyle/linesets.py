@@ -439,6 +439,15 @@ class SetGeometryCache:
     def maps_batch(self, times) -> np.ndarray:
         return np.stack([self.maps(t) for t in times])
 
+    def bands(self, times, stats=None) -> np.ndarray:
+        """The frames' line-selection bands on this set's pixels only (:mod:`linestyle.selection`)."""
+        from .selection import mask_bands
+
+        base = self.base.bands(times, stats)
+        return np.stack(
+            [mask_bands(b, self.labels(t) == self.index) for b, t in zip(base, times, strict=True)]
+        )
+
     def geometry(self, times, stats=None) -> np.ndarray | None:
         missing = [t for t in times if t not in self._g]
         if missing:
@@ -586,6 +595,7 @@ def render_line_sets(
     from .delivery import check_size, deliver, working_size
     from .keyframes import Keyframes
     from .render import RenderStats, hold_times, preset_code
+    from .selection import add_selected, frame_bands, generator_codes, mask_bands
 
     sets = line_sets if isinstance(line_sets, LineSets) else LineSets(line_sets)
     size = check_size(tuple(size or model.size))
@@ -629,8 +639,13 @@ def render_line_sets(
         if pairs:
             codes = {k: per_set[k].codes_at(chunk) for k in sets.keys}
             z = np.stack([codes[sets.keys[i]][j] for j, i in pairs])
-            out = generate_sets(model, per_frame, pairs, z, stats)
-            for (j, i), d in zip(pairs, out, strict=True):
+            out = generate_sets(model, per_frame, pairs, generator_codes(model, z), stats)
+            for p, ((j, i), d) in enumerate(zip(pairs, out, strict=True)):
+                if getattr(model, "needs_bands", lambda c: False)(z[p]):
+                    # the set's selected NPR lines, on its own pixels (issue 22 line selection)
+                    bands = mask_bands(frame_bands(seq, chunk[j], work, renderer),
+                                       per_frame[j][1] == i)  # fmt: skip
+                    d = add_selected(model, d[None], z[p][None], bands[None])[0]
                 layers[(j, i)] = clip_layer(d, per_frame[j][1], i)
         h, w = size[1], size[0]
         for j, t in enumerate(chunk):
@@ -723,6 +738,10 @@ def embed_line_set(model, drawing, maps, labels, index: int, name: str = "", **k
             label,
             100.0 * ignored,
         )
+    if kw.get("bands") is not None:  # line selection is fitted on the set's own NPR lines
+        from .selection import mask_bands
+
+        kw["bands"] = mask_bands(kw["bands"], labels == index)
     z, report = embed(model, target, set_maps(data, labels, index), **kw)
     return z, report, ignored
 
@@ -740,6 +759,9 @@ def embed_at(seq, model, t: float, drawing: np.ndarray, sets: LineSets, name: st
     maps = geometry_maps(seq, t, size=size)
     labels = assignment.pixel_labels(seq.frame(t), maps.visibility.face_id, seq.cache)
     index = assignment.index(key)
+    from .selection import bands_for
+
+    kw = {**bands_for(model, seq, t, size), **kw}
     z, report, ignored = embed_line_set(model, drawing, maps, labels, index, key, **kw)
     reach = 2.0 * training_stroke_width(model.size) + 1.0
     target, _ = set_drawing(drawing, labels, index, reach)

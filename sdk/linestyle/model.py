@@ -26,6 +26,7 @@ import numpy as np
 
 from .bundle import GRAPH_FILES, Bundle, open_bundle
 from .errors import BundleError
+from .selection import Selection, preset_weights
 
 __all__ = ["load_model", "Model", "PCA", "DEFAULT_MODEL_DIR"]
 
@@ -94,7 +95,15 @@ class Model:
         self._sessions: dict[str, object] = {}
         m = self.manifest
         self.resolution = int(m["resolution"])
-        self.z_dim = int(m["z_dim"])
+        #: values of the generator's own code (the network input)
+        self.net_z_dim = int(m["z_dim"])
+        style_code = m.get("style_code") if isinstance(m.get("style_code"), dict) else {}
+        #: line selection (issue 22): the code's last 13 values, or None (the code is z alone)
+        self.selection: Selection | None = Selection.from_manifest(
+            style_code.get("selection"), self.net_z_dim, str(bundle.source)
+        )
+        #: values of a style code as keyframes, sidecars and presets hold it
+        self.z_dim = self.selection.code_dim if self.selection else self.net_z_dim
         self.map_channels = int(m["map_channels"])
         gen = m.get("generator", {})
         self.needs_maps = bool(gen.get("needs_maps", False))
@@ -103,13 +112,47 @@ class Model:
         names = list(m.get("presets", []))
         pc = codes.get("preset_codes")
         self.presets: dict[str, np.ndarray] = (
-            {n: pc[i].astype(np.float32) for i, n in enumerate(names)} if pc is not None else {}
+            {n: self._preset_code(n, pc[i]) for i, n in enumerate(names)} if pc is not None else {}
         )
         self.pca: PCA | None = (
             PCA(codes["pca_mean"], codes["pca_components"], codes["pca_variance"])
             if "pca_components" in codes
             else None
         )
+
+    def _preset_code(self, name: str, code: np.ndarray) -> np.ndarray:
+        """A preset's full style code: a generator code alone gets the line selection its name
+        gives (``"sc0-rv1-ar3"``: those families from those levels; contours otherwise)."""
+        code = np.asarray(code, np.float32).reshape(-1)
+        if self.selection is not None and code.size == self.net_z_dim:
+            code = np.concatenate([code, preset_weights(name)])
+        return code
+
+    def full_code(self, z, weights=None) -> np.ndarray:
+        """A style code of this bundle from a generator code ``z`` (net_z_dim values, or a batch)
+        and selection ``weights`` (13 values; default none selected). Without line selection,
+        ``z`` itself."""
+        z = np.asarray(z, np.float32)
+        if self.selection is None or z.shape[-1] == self.z_dim:
+            return z
+        if weights is None:
+            weights = np.zeros(z.shape[:-1] + (self.selection.size,), np.float32)
+        w = np.broadcast_to(np.asarray(weights, np.float32), z.shape[:-1] + (self.selection.size,))
+        return np.concatenate([z, w], axis=-1)
+
+    def selection_weights(self, code) -> np.ndarray | None:
+        """The line-selection weights of a style code (or batch), None without line selection."""
+        if self.selection is None:
+            return None
+        c = np.asarray(code, np.float32)
+        if c.shape[-1] != self.z_dim:
+            return np.zeros(c.shape[:-1] + (self.selection.size,), np.float32)
+        return c[..., self.net_z_dim :]
+
+    def needs_bands(self, codes) -> bool:
+        """Whether drawing these codes needs the frames' line-selection bands (any weight > 0)."""
+        w = self.selection_weights(codes)
+        return w is not None and bool(np.any(w > 1e-4))
 
     # ---- properties ---------------------------------------------------------------------------
     @property
@@ -270,16 +313,17 @@ class Model:
         return np.ascontiguousarray(a), single
 
     def _z(self, z) -> tuple[np.ndarray, bool]:
+        """The generator's part of style codes (a full code or the generator's code alone)."""
         a = np.asarray(z, dtype=np.float32)
         single = a.ndim == 1
         if single:
             a = a[None]
-        if a.ndim != 2 or a.shape[1] != self.z_dim:
+        if a.ndim != 2 or a.shape[1] not in (self.z_dim, self.net_z_dim):
             raise BundleError(
                 f"style code has shape {tuple(np.shape(z))}, the model {self.path} expects "
                 f"({self.z_dim},) or (B, {self.z_dim})"
             )
-        return np.ascontiguousarray(a), single
+        return np.ascontiguousarray(a[:, : self.net_z_dim]), single
 
     @staticmethod
     def _broadcast(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -330,20 +374,51 @@ class Model:
         (g,) = self.session("geonet").run(None, {"maps": a})
         return g[0] if single else g
 
-    def encode_style(self, drawing, maps) -> np.ndarray:
+    def encode_style(self, drawing, maps, bands=None) -> np.ndarray:
         """z = StyleNet(drawing, maps): drawing (H, W) ink = 1 and maps (6, H, W) -> (z_dim,);
-        batches (B, H, W) and (B, 6, H, W) -> (B, z_dim)."""
+        batches (B, H, W) and (B, 6, H, W) -> (B, z_dim).
+
+        With line selection (``model.selection``), the code also holds the drawing's selection
+        weights, fitted on the frame's ``bands`` (:func:`linestyle.selection.frame_bands`;
+        required then)."""
         d, s1 = self._drawing(drawing)
         m, s2 = self._maps(maps)
         feeds = self._broadcast({"drawing": d, "maps": m})
         (z,) = self.session("stylenet").run(None, feeds)
+        if self.selection is not None:
+            if bands is None:
+                raise BundleError(
+                    f"the model {self.path} fits each drawing's line selection on the frame's "
+                    "NPR lines: pass bands=linestyle.selection.frame_bands(seq, t, model.size)"
+                )
+            b = np.asarray(bands, np.float32)
+            if b.ndim == 3:
+                b = b[None]
+            b = np.broadcast_to(b, (len(d),) + b.shape[1:])
+            w = np.stack([self.selection.fit(d[i, 0], b[i]) for i in range(len(d))])
+            z = np.concatenate([z, np.broadcast_to(w, (len(z), w.shape[1]))], axis=1)
         return z[0] if (s1 and s2) else z
 
-    def generate(self, g, z, maps=None) -> np.ndarray:
-        """Drawing G(g; z) in [0, 1], ink = 1: (H, W) for one frame, (B, H, W) for a batch."""
+    def generate(self, g, z, maps=None, bands=None) -> np.ndarray:
+        """Drawing G(g; z) in [0, 1], ink = 1: (H, W) for one frame, (B, H, W) for a batch.
+
+        With line selection, codes whose selection weights are not all 0 add the selected bands'
+        lines of each frame (``bands``: (13, H, W) or (B, 13, H, W), required then)."""
         feeds, single = self._generator_feeds("generator", g, z, maps)
         (img,) = self.session("generator").run(None, feeds)
-        return img[0, 0] if single else img[:, 0]
+        img = img[:, 0]
+        if self.needs_bands(z):
+            if bands is None:
+                raise BundleError(
+                    f"these style codes select NPR line families (the model {self.path} has line "
+                    "selection): pass bands=linestyle.selection.frame_bands(seq, t, model.size)"
+                )
+            w = self.selection_weights(z)
+            w = np.broadcast_to(w.reshape(-1, self.selection.size), (len(img), self.selection.size))
+            b = np.asarray(bands, np.float32)
+            b = np.broadcast_to(b if b.ndim == 4 else b[None], (len(img),) + b.shape[-3:])
+            img = self.selection.apply(img, w, b)
+        return img[0] if single else img
 
     # ---- keyframe embedding (supplementary §2) --------------------------------------------------
     def _embed_feeds(self, name: str, g, z, target, maps) -> dict:

@@ -62,6 +62,7 @@ class GeometryCache:
         self.seq = seq
         self.model = model
         self.size = tuple(size)
+        self.renderer = renderer
         self.maker = MapMaker(seq, self.size, renderer=renderer)
         self._maps: dict[float, np.ndarray] = {}
         self._g: dict[float, np.ndarray] = {}
@@ -105,6 +106,39 @@ class GeometryCache:
     def maps_batch(self, times: SequenceABC[float]) -> np.ndarray:
         return np.stack([self.maps(t) for t in times])
 
+    def bands(self, times: SequenceABC[float], stats: RenderStats | None = None) -> np.ndarray:
+        """(B, 13, H, W) line-selection bands of each time (:func:`linestyle.selection.frame_bands`)."""
+        from .selection import frame_bands
+
+        t0 = _time.perf_counter()
+        out = np.stack([frame_bands(self.seq, t, self.size, self.renderer) for t in times])
+        if stats is not None:
+            stats.extra["selection_s"] = stats.extra.get("selection_s", 0.0) + (
+                _time.perf_counter() - t0
+            )
+        return out
+
+    def draw(
+        self, times: SequenceABC[float], codes: np.ndarray, stats: RenderStats | None = None
+    ) -> np.ndarray:
+        """(B, H, W) drawings of the model at ``times`` from style codes (B, z_dim): G from the
+        cached g (and maps), plus the selected NPR bands where the codes select line families."""
+        times = list(times)
+        g = self.geometry(times, stats)
+        t0 = _time.perf_counter()
+        maps = self.maps_batch(times) if getattr(self.model, "needs_maps", True) else None
+        needs = getattr(self.model, "needs_bands", None)
+        if needs is not None and needs(codes):
+            t1 = _time.perf_counter()
+            bands = self.bands(times, stats)
+            t0 += _time.perf_counter() - t1
+            out = self.model.generate(g, codes, maps, bands=bands)
+        else:
+            out = self.model.generate(g, codes, maps)
+        if stats is not None:
+            stats.generate += _time.perf_counter() - t0
+        return np.asarray(out, np.float32).reshape((len(times),) + tuple(self.size[::-1]))
+
     def tiled_drawing(
         self, t: float, z: np.ndarray, stats: RenderStats | None = None
     ) -> np.ndarray:
@@ -123,6 +157,11 @@ class GeometryCache:
             g = self._g[key] = self.model.encode_geometry(crop_tiles(canvas, origins, tile))
         t2 = _time.perf_counter()
         out = generate_tiled(self.model, maps, z, g_tiles=g)
+        needs = getattr(self.model, "needs_bands", None)
+        if needs is not None and needs(z):
+            out = self.model.selection.apply(
+                out, self.model.selection_weights(z), self.bands([t], stats)[0]
+            )
         if stats is not None:
             stats.maps += t1 - t0
             stats.geonet += t2 - t1
@@ -237,7 +276,11 @@ def refresh_keyframes(seq, model, keys, size=None, renderer: str = "auto", cache
         if key not in cache:
             maker = maker or MapMaker(seq, size, renderer=renderer)
             drawing = read_drawing(k.drawing, size=size)
-            z, rep = model.embed(drawing, maker.maps(k.time))
+            from .selection import bands_for
+
+            z, rep = model.embed(
+                drawing, maker.maps(k.time), **bands_for(model, seq, k.time, size, renderer)
+            )
             cache[key] = (
                 np.asarray(z, np.float32),
                 rep.as_dict() if hasattr(rep, "as_dict") else None,
@@ -278,6 +321,8 @@ def model_fingerprint(model) -> str:
     if manifest is None:  # a stand-in without a bundle (tests): its path is all there is
         return hashlib.sha256(str(getattr(model, "path", "")).encode()).hexdigest()
     files = manifest.get("files", manifest)
+    if isinstance(manifest.get("style_code"), dict):  # line selection changes what codes mean
+        files = {"files": files, "style_code": manifest["style_code"]}
     return hashlib.sha256(json.dumps(files, sort_keys=True, default=str).encode()).hexdigest()
 
 
@@ -333,11 +378,7 @@ def render(
         if tiled:
             out = [cache.tiled_drawing(t, zt, stats) for t, zt in zip(chunk, z, strict=True)]
         else:
-            g = cache.geometry(chunk, stats)
-            t0 = _time.perf_counter()
-            maps = cache.maps_batch(chunk) if getattr(model, "needs_maps", True) else None
-            out = model.generate(g, z, maps)
-            stats.generate += _time.perf_counter() - t0
+            out = cache.draw(chunk, z, stats)
         for t, d in zip(chunk, out, strict=True):
             d = np.asarray(d, dtype=np.float32)
             if tuple(size) != tuple(model.size):

@@ -68,7 +68,12 @@ def embed_keyframe(seq, model, t: float, strokes, steps: int, seconds: float):
         )
     maps = geometry(seq, model).maps(t)
     method = "gradient" if steps > 0 and seconds > 0 else "stylenet"
-    code, report = model.embed(drawing, maps, method=method, steps=steps, time_budget=seconds)
+    from linestyle.selection import bands_for
+
+    code, report = model.embed(
+        drawing, maps, method=method, steps=steps, time_budget=seconds,
+        **bands_for(model, seq, float(t), tuple(model.size), RENDERER),
+    )  # fmt: skip
     return np.asarray(code, dtype=np.float32), report, drawing
 
 
@@ -79,10 +84,7 @@ def learn_appearance(seq, model, t: float, strokes, code) -> dict | None:
     ls = sdk()
     from linestyle.strokes.appearance import learn_appearance as learn
 
-    g = geometry(seq, model)
-    gt = g.geometry([float(t)])
-    maps = g.maps_batch([float(t)]) if getattr(model, "needs_maps", True) else None
-    generic = model.generate(gt, np.asarray(code, np.float32)[None], maps)[0]
+    generic = geometry(seq, model).draw([float(t)], np.asarray(code, np.float32)[None])[0]
     try:
         return learn(
             list(strokes), np.asarray(generic, np.float32), size=tuple(model.size)
@@ -160,13 +162,11 @@ def frame_drawer(seq, model, keys, work):
     cache = GeometryCache.of(seq, model, tuple(work), RENDERER)
     keys = resolve_keyframes(seq, model, keys)
     square = tuple(work) == tuple(model.size)
-    needs_maps = getattr(model, "needs_maps", True)
 
     def draw(t: float) -> np.ndarray:
         z = keys.codes_at([t])
         if square:
-            maps = cache.maps_batch([t]) if needs_maps else None
-            d = model.generate(cache.geometry([t]), z, maps)[0]
+            d = cache.draw([t], z)[0]
         else:
             d = cache.tiled_drawing(t, z[0])
         return np.asarray(d, dtype=np.float32)

@@ -79,6 +79,7 @@ def embed_command(
 
     from ..imaging import atomic_write, read_drawing, write_drawing
     from ..maps import geometry_maps
+    from ..selection import bands_for
     from ..stage import open_stage
     from ._settings import shot_settings
 
@@ -88,13 +89,14 @@ def embed_command(
     model = shot_settings(stage, model=model_path).load_model(threads=threads or None)
     target = read_drawing(drawing, size=model.size)
     maps = geometry_maps(seq, t, size=model.size, renderer=renderer)
-    z, report = model.embed(target, maps, method=method, steps=steps, time_budget=time_budget)
+    kw = bands_for(model, seq, t, model.size, renderer)
+    z, report = model.embed(target, maps, method=method, steps=steps, time_budget=time_budget, **kw)
     if output.suffix != ".npy":
         output = output.with_suffix(".npy")
     with atomic_write(output) as f:
         np.save(f, np.asarray(z, np.float32))
     g = model.encode_geometry(maps) if model.uses_geometry else None
-    recon = model.generate(g, z, maps.data)
+    recon = model.generate(g, z, maps.data, **kw)
     recon_path = output.with_name(output.stem + ".recon.png")
     write_drawing(recon_path, recon)
     echo_result(

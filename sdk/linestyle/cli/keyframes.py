@@ -152,7 +152,10 @@ def _embed(seq, t: float, drawing_path: Path, model, size, line_sets=None, line_
             "geometry maps are not available in this build, so drawings cannot be embedded; "
             "pass --code code.npy"
         ) from None
+    from ..selection import bands_for
+
     drawing = read_drawing(drawing_path, size=size)
+    _set_bands = bands_for(model, seq, t, size) if hasattr(model, "generate") else {}
     if line_set:
         from ..linesets import embed_at
 
@@ -166,7 +169,7 @@ def _embed(seq, t: float, drawing_path: Path, model, size, line_sets=None, line_
         code, report = z, report.as_dict() if hasattr(report, "as_dict") else report
     else:
         maps = geometry_maps(seq, t, size=size)
-        result = model.embed(drawing, maps)
+        result = model.embed(drawing, maps, **bands_for(model, seq, t, size))
         code, report = result if isinstance(result, tuple) else (result, None)
         if report is not None and hasattr(report, "as_dict"):
             report = report.as_dict()
@@ -174,7 +177,7 @@ def _embed(seq, t: float, drawing_path: Path, model, size, line_sets=None, line_
     if hasattr(model, "generate") and hasattr(model, "encode_geometry"):
         from ..embed import keyframe_appearance
 
-        app = keyframe_appearance(model, drawing, maps, code)
+        app = keyframe_appearance(model, drawing, maps, code, **_set_bands)
         appearance = app.to_dict()
         click.echo(f"{drawing_path}: stroke appearance {app.summary()}", err=True)
     return code, report, appearance

@@ -50,6 +50,7 @@ def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path |
     from ..keyframes import Keyframes
     from ..maps import MapMaker
     from ..render import content_hash, model_fingerprint
+    from ..selection import bands_for
 
     keys = Keyframes()
     maker = None
@@ -73,7 +74,7 @@ def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path |
             maker = maker or MapMaker(seq, work, renderer=renderer)
             maps = maker.maps(t)
             drawing = read_drawing(path, size=work)
-            z, rep = model.embed(drawing, maps)
+            z, rep = model.embed(drawing, maps, **bands_for(model, seq, t, work, renderer))
             if report is not None:
                 report(t, path, rep)
             if cached is not None:
@@ -89,7 +90,9 @@ def embed_keyframe_drawings(seq, model, pairs, size, renderer, cache_dir: Path |
             maker = maker or MapMaker(seq, work, renderer=renderer)
             maps = maps if maps is not None else maker.maps(t)
             drawing = drawing if drawing is not None else read_drawing(path, size=work)
-            app = keyframe_appearance(model, drawing, maps, z)
+            app = keyframe_appearance(
+                model, drawing, maps, z, **bands_for(model, seq, t, work, renderer)
+            )
             appearance = app.to_dict()
             log.info("%s: stroke appearance %s", path, app.summary())
             if report is not None and app.unpaired_ink >= 0.05:

@@ -360,6 +360,11 @@ class StudioSession:
         others = (labels >= 0) & (labels != index)
         return np.maximum(clip_layer(drawing, labels, index), np.float32(FADED_INK) * others)
 
+    @property
+    def model_selects(self) -> bool:
+        """Whether the bundle's codes carry line selection (:mod:`linestyle.selection`)."""
+        return getattr(self.model, "selection", None) is not None
+
     def _set_target(self, t: float, drawing: np.ndarray) -> np.ndarray:
         """A keyframe drawing for the active set: ink off the set ignored (one-line notice)."""
         from ..embed import training_stroke_width
@@ -413,7 +418,16 @@ class StudioSession:
                 fs.png = {}
             return fs.version
 
+    def _bands(self, times: list[float]) -> np.ndarray:
+        """(B, 13, H, W) line-selection bands of the frames (the active line set's, with sets)."""
+        with self.geometry_lock:
+            return self.cache.bands(times)
+
     def _generate(self, times: list[float], codes: np.ndarray) -> np.ndarray:
+        from ..selection import add_selected, generator_codes
+
+        full = codes
+        codes = generator_codes(self.model, codes)
         with self.geometry_lock:
             g = self.cache.geometry(times)
             maps = self.cache.maps_batch(times) if getattr(self.model, "needs_maps", True) else None
@@ -431,7 +445,8 @@ class StudioSession:
             out = np.concatenate([np.asarray(f.result(), np.float32) for f in futures])
         else:
             out = np.asarray(self.model.generate(g, codes, maps), np.float32)
-        return out.reshape(len(times), self.size[1], self.size[0])
+        out = out.reshape(len(times), self.size[1], self.size[0])
+        return add_selected(self.model, out, full, lambda: self._bands(times))
 
     def regenerate(self, ctx: JobContext | None, focus: float, span=(0.0, 1.0)) -> int:
         """Redraw every frame whose code or stage differs from its target, nearest ``focus``
@@ -806,7 +821,8 @@ class StudioSession:
         target = prepare_drawing(
             self._set_target(rec.time, rec.drawing), training_stroke_width(self.size)
         )
-        return np.asarray(self.model.encode_style(target, maps), np.float32).reshape(-1)
+        kw = {"bands": self._bands([rec.time])[0]} if self.model_selects else {}
+        return np.asarray(self.model.encode_style(target, maps, **kw), np.float32).reshape(-1)
 
     def _appearance(self, rec: KeyRecord, code: np.ndarray):
         """The stroke appearance of a keyframe drawing against G(g, code) at its frame, or None
@@ -815,7 +831,8 @@ class StudioSession:
 
         try:
             drawing = self._set_target(rec.time, rec.drawing)  # the active line set's ink
-            return keyframe_appearance(self.model, drawing, self.maps(rec.time), code)
+            kw = {"bands": self._bands([rec.time])[0]} if self.model_selects else {}
+            return keyframe_appearance(self.model, drawing, self.maps(rec.time), code, **kw)
         except LineStyleError as exc:
             log.warning("frame %s: no stroke appearance (%s)", _fmt(rec.time), exc)
             return None
@@ -836,9 +853,11 @@ class StudioSession:
         ctx.progress(lo, "refine", f"L-BFGS on frame {_fmt(rec.time)}", frame=rec.time)
         proxy = _CancellableModel(self.model, ctx, on_eval)
         target = self._set_target(rec.time, rec.drawing)
+        kw = {"bands": self._bands([rec.time])[0]} if self.model_selects else {}
         z, report = embed(
-            proxy, target, maps, method="gradient", steps=self.embed_steps, time_budget=budget
-        )
+            proxy, target, maps, method="gradient", steps=self.embed_steps, time_budget=budget,
+            **kw,
+        )  # fmt: skip
         return np.asarray(z, np.float32).reshape(-1), report.as_dict()
 
     # ------------------------------------------------------------------------------------------

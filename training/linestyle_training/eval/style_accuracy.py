@@ -118,11 +118,15 @@ def lines_not_bands(drawing: np.ndarray, mask: np.ndarray, inset: int = 3) -> fl
 # ------------------------------------------------------------------------------------------------
 # shots and NPR styles
 # ------------------------------------------------------------------------------------------------
-def npr_styles(seq, t: float, size: tuple[int, int], renderer: str = "auto") -> np.ndarray:
-    """(5, H, W) drawings of :data:`STYLES` at frame ``t`` (ink = 1), composed from one NPR pass."""
+def npr_styles(
+    seq, t: float, size: tuple[int, int], renderer: str = "auto", layers=None
+) -> np.ndarray:
+    """(5, H, W) drawings of :data:`STYLES` at frame ``t`` (ink = 1), composed from one NPR pass
+    (``layers``: that pass, when the caller has it)."""
     from linestyle import npr
 
-    layers = npr.layers(seq, t, size, renderer=renderer)
+    if layers is None:
+        layers = npr.layers(seq, t, size, renderer=renderer)
     out = []
     for _, added in STYLES:
         d = layers["contours"].copy()
@@ -166,7 +170,9 @@ def evaluate_shot(
 ) -> dict:
     """All numbers of one shot (see the module doc); drawings kept for the contact sheet."""
     import linestyle as ls
+    from linestyle import npr
     from linestyle.maps import MapMaker
+    from linestyle.selection import bands_from_layers
 
     seq = ls.open_stage(str(stage))
     size = tuple(model.size)
@@ -175,11 +181,15 @@ def evaluate_shot(
     if not plan:
         raise ValueError(f"{stage}: none of the keyframe times {list(t0s)} is a frame of the shot")
     needed = sorted({t0 + d for t0, ds in plan.items() for d in ds})
-    maps, masks, styles, gs = {}, {}, {}, {}
+    maps, masks, styles, gs, bands = {}, {}, {}, {}, {}
+    selects = getattr(model, "selection", None) is not None
     for t in needed:
         m = maker.maps(t)
         maps[t], masks[t] = m.data, m.mask
-        styles[t] = npr_styles(seq, t, size, options.renderer)
+        layers = npr.layers(seq, t, size, renderer=options.renderer)
+        styles[t] = npr_styles(seq, t, size, options.renderer, layers=layers)
+        # the model's line-selection bands come from the same NPR pass as the styles
+        bands[t] = {"bands": bands_from_layers(layers)} if selects else {}
         gs[t] = model.encode_geometry(m.data)
     name_p = model.default_preset
     preset = model.presets[name_p] if name_p is not None else _default_code(model)
@@ -192,10 +202,11 @@ def evaluate_shot(
             key = styles[t0][i]
             started = time.perf_counter()
             z, report = model.embed(
-                key, maps[t0], steps=options.steps, code_prior=options.code_prior
+                key, maps[t0], steps=options.steps, code_prior=options.code_prior, **bands[t0]
             )
             embed_seconds.append(time.perf_counter() - started)
-            z0 = np.asarray(model.encode_style(key, maps[t0]), np.float32).reshape(-1)
+            z0 = np.asarray(model.encode_style(key, maps[t0], **bands[t0]), np.float32)
+            z0 = z0.reshape(-1)
             progress(
                 f"  {name or stage}: t0={t0:g} style {STYLES[i][0]}: embedded in "
                 f"{embed_seconds[-1]:.1f} s (loss {report.final_loss:.5f})"
@@ -203,9 +214,9 @@ def evaluate_shot(
             for d in ds:
                 t = t0 + d
                 outs = {
-                    "model": _draw(model, gs[t], z, maps[t]),
-                    "z0": _draw(model, gs[t], z0, maps[t]),
-                    "preset": _draw(model, gs[t], preset, maps[t]),
+                    "model": _draw(model, gs[t], z, maps[t], bands[t]),
+                    "z0": _draw(model, gs[t], z0, maps[t], bands[t]),
+                    "preset": _draw(model, gs[t], preset, maps[t], bands[t]),
                     "copy": key,
                     "oracle": styles[t][i],
                 }
@@ -231,14 +242,16 @@ def evaluate_shot(
     return {"summary": summary, "records": records, "drawings": drawings, "styles": styles}
 
 
-def _draw(model, g, z, maps) -> np.ndarray:
+def _draw(model, g, z, maps, bands=None) -> np.ndarray:
     width, height = model.size
-    return np.asarray(model.generate(g, z, maps), np.float32).reshape(height, width)
+    return np.asarray(model.generate(g, z, maps, **(bands or {})), np.float32).reshape(
+        height, width
+    )
 
 
 def _default_code(model) -> np.ndarray:
     if model.pca is not None:
-        return np.asarray(model.pca.mean, np.float32)
+        return model.full_code(np.asarray(model.pca.mean, np.float32))
     return np.zeros(model.z_dim, np.float32)
 
 
