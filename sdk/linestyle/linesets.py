@@ -439,11 +439,11 @@ class SetGeometryCache:
     def maps_batch(self, times) -> np.ndarray:
         return np.stack([self.maps(t) for t in times])
 
-    def bands(self, times, stats=None) -> np.ndarray:
+    def bands(self, times, stats=None, codes=None) -> np.ndarray:
         """The frames' line-selection bands on this set's pixels only (:mod:`linestyle.selection`)."""
         from .selection import mask_bands
 
-        base = self.base.bands(times, stats)
+        base = self.base.bands(times, stats, codes)
         return np.stack(
             [mask_bands(b, self.labels(t) == self.index) for b, t in zip(base, times, strict=True)]
         )
@@ -643,7 +643,8 @@ def render_line_sets(
             for p, ((j, i), d) in enumerate(zip(pairs, out, strict=True)):
                 if getattr(model, "needs_bands", lambda c: False)(z[p]):
                     # the set's selected NPR lines, on its own pixels (issue 22 line selection)
-                    bands = mask_bands(frame_bands(seq, chunk[j], work, renderer),
+                    groups = model.selection.groups(model.selection_weights(z[p]))
+                    bands = mask_bands(frame_bands(seq, chunk[j], work, renderer, groups),
                                        per_frame[j][1] == i)  # fmt: skip
                     d = add_selected(model, d[None], z[p][None], bands[None])[0]
                 layers[(j, i)] = clip_layer(d, per_frame[j][1], i)

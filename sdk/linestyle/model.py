@@ -150,9 +150,9 @@ class Model:
         return c[..., self.net_z_dim :]
 
     def needs_bands(self, codes) -> bool:
-        """Whether drawing these codes needs the frames' line-selection bands (any weight > 0)."""
+        """Whether drawing these codes needs the frames' line-selection bands (a band they draw)."""
         w = self.selection_weights(codes)
-        return w is not None and bool(np.any(w > 1e-4))
+        return w is not None and bool(self.selection.groups(w))
 
     # ---- properties ---------------------------------------------------------------------------
     @property

@@ -106,12 +106,18 @@ class GeometryCache:
     def maps_batch(self, times: SequenceABC[float]) -> np.ndarray:
         return np.stack([self.maps(t) for t in times])
 
-    def bands(self, times: SequenceABC[float], stats: RenderStats | None = None) -> np.ndarray:
-        """(B, 13, H, W) line-selection bands of each time (:func:`linestyle.selection.frame_bands`)."""
+    def bands(
+        self, times: SequenceABC[float], stats: RenderStats | None = None, codes=None
+    ) -> np.ndarray:
+        """(B, 13, H, W) line-selection bands of each time (:func:`linestyle.selection.frame_bands`);
+        with ``codes``, only the families they draw are extracted."""
         from .selection import frame_bands
 
+        groups = None
+        if codes is not None and getattr(self.model, "selection", None) is not None:
+            groups = self.model.selection.groups(self.model.selection_weights(codes))
         t0 = _time.perf_counter()
-        out = np.stack([frame_bands(self.seq, t, self.size, self.renderer) for t in times])
+        out = np.stack([frame_bands(self.seq, t, self.size, self.renderer, groups) for t in times])
         if stats is not None:
             stats.extra["selection_s"] = stats.extra.get("selection_s", 0.0) + (
                 _time.perf_counter() - t0
@@ -130,7 +136,7 @@ class GeometryCache:
         needs = getattr(self.model, "needs_bands", None)
         if needs is not None and needs(codes):
             t1 = _time.perf_counter()
-            bands = self.bands(times, stats)
+            bands = self.bands(times, stats, codes)
             t0 += _time.perf_counter() - t1
             out = self.model.generate(g, codes, maps, bands=bands)
         else:
@@ -160,7 +166,7 @@ class GeometryCache:
         needs = getattr(self.model, "needs_bands", None)
         if needs is not None and needs(z):
             out = self.model.selection.apply(
-                out, self.model.selection_weights(z), self.bands([t], stats)[0]
+                out, self.model.selection_weights(z), self.bands([t], stats, z)[0]
             )
         if stats is not None:
             stats.maps += t1 - t0

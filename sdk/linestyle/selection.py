@@ -45,6 +45,7 @@ __all__ = [
     "Selection",
     "bands_from_layers",
     "frame_bands",
+    "groups_for",
     "preset_weights",
     "register",
 ]
@@ -54,6 +55,7 @@ FAMILIES = ("sc", "rv", "ar")
 #: the 13 bands, in code order: "contours", then sc0..sc3, rv0..rv3, ar0..ar3
 BANDS: tuple[str, ...] = ("contours",) + tuple(f"{p}{lev}" for p in FAMILIES for lev in range(4))
 _CACHE = "selection-bands"
+_KEEP = 48
 
 
 def bands_from_layers(layers: Mapping[str, np.ndarray]) -> np.ndarray:
@@ -76,17 +78,43 @@ def bands_from_layers(layers: Mapping[str, np.ndarray]) -> np.ndarray:
     return out
 
 
-def frame_bands(seq, t: float, size: tuple[int, int], renderer: str = "auto") -> np.ndarray:
-    """The (13, H, W) bands of frame ``t`` at ``size`` (``(width, height)``), kept in ``seq.cache``."""
+GROUPS = ("contours",) + FAMILIES
+
+
+def groups_for(weights, contours: bool = False) -> tuple[str, ...]:
+    """The layer groups (``"contours"``, ``"sc"``, ``"rv"``, ``"ar"``) that codes with these
+    weights (13,) or (B, 13) draw: only those need an NPR pass."""
+    w = np.asarray(weights, np.float32).reshape(-1, len(BANDS)).max(axis=0)
+    out = ["contours"] if contours and w[0] > 1e-4 else []
+    out += [p for i, p in enumerate(FAMILIES) if w[1 + 4 * i : 5 + 4 * i].max() > 1e-4]
+    return tuple(out)
+
+
+def frame_bands(
+    seq, t: float, size: tuple[int, int], renderer: str = "auto", groups=None
+) -> np.ndarray:
+    """The (13, H, W) bands of frame ``t`` at ``size`` (``(width, height)``), kept in ``seq.cache``;
+    ``groups`` (default all, see :func:`groups_for`) limits the NPR pass to those families (the
+    other bands are blank)."""
+    from collections import OrderedDict
+
     from . import npr
 
-    key = (_CACHE, float(t), tuple(int(s) for s in size), renderer)
-    cache = getattr(seq, "cache", None)
-    if cache is not None and key in cache:
-        return cache[key]
-    out = bands_from_layers(npr.layers(seq, t, tuple(size), renderer=renderer))
-    if cache is not None:
-        cache[key] = out
+    want = set(GROUPS if groups is None else groups)
+    key = (float(t), tuple(int(s) for s in size), renderer)
+    store = getattr(seq, "cache", None)
+    # a bounded store (13 float planes a frame add up over a long shot): the last 48 frames
+    lru = store.setdefault(_CACHE, OrderedDict()) if store is not None else OrderedDict()
+    hit = lru.get(key)
+    if hit is not None and want <= hit[0]:
+        lru.move_to_end(key)
+        return hit[1]
+    if hit is not None:
+        want |= hit[0]
+    out = bands_from_layers(npr.layers(seq, t, tuple(size), renderer=renderer, groups=want))
+    lru[key] = (frozenset(want), out)
+    while len(lru) > _KEEP:
+        lru.popitem(last=False)
     return out
 
 
@@ -185,6 +213,7 @@ class Selection:
     high: float = 0.7
     min_pixels: int = 8
     max_shift: int = 8
+    draw_contours: bool = False
 
     @property
     def size(self) -> int:
@@ -202,6 +231,7 @@ class Selection:
             "ramp": [self.low, self.high],
             "min_pixels": self.min_pixels,
             "max_shift_px": self.max_shift,
+            "draw_contours": self.draw_contours,
         }
 
     @classmethod
@@ -219,6 +249,7 @@ class Selection:
                 high=high,
                 min_pixels=int(table.get("min_pixels", 8)),
                 max_shift=int(table.get("max_shift_px", 8)),
+                draw_contours=bool(table.get("draw_contours", False)),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise BundleError(
@@ -291,11 +322,24 @@ class Selection:
         return out if float(out.max()) >= 0.05 else d
 
     # -- drawing -------------------------------------------------------------------------------
+    def drawn(self, weights) -> np.ndarray:
+        """The weights as drawn: the contours' weight is 0 unless ``draw_contours`` (G draws the
+        contours in the learned look; the NPR contours would double them)."""
+        w = np.clip(np.asarray(weights, np.float32), 0.0, 1.0)
+        if not self.draw_contours:
+            w = w.copy()
+            w[..., 0] = 0.0
+        return w
+
+    def groups(self, weights) -> tuple[str, ...]:
+        """The NPR layer groups these weights draw (:func:`groups_for`)."""
+        return groups_for(self.drawn(weights), self.draw_contours)
+
     def apply(self, drawing: np.ndarray, weights: np.ndarray, bands: np.ndarray) -> np.ndarray:
-        """``max(drawing, max_b w_b · band_b)``; one frame ``(H, W)``, ``(13,)``, ``(13, H, W)`` or a
+        """``max(drawing, max_b w_b · band_b)`` (the contours' band only with ``draw_contours``); one frame ``(H, W)``, ``(13,)``, ``(13, H, W)`` or a
         batch ``(B, H, W)``, ``(B, 13)``, ``(B, 13, H, W)``."""
         d = np.asarray(drawing, np.float32)
-        w = np.clip(np.asarray(weights, np.float32), 0.0, 1.0)
+        w = self.drawn(weights)
         b = np.asarray(bands, np.float32)
         single = d.ndim == 2
         if single:

@@ -18,6 +18,7 @@ from linestyle.selection import (
     Selection,
     bands_from_layers,
     frame_bands,
+    groups_for,
     preset_weights,
     register,
 )
@@ -171,11 +172,13 @@ def test_model_codes_carry_the_selection(sel_model, spot):
     with pytest.raises(BundleError, match="bands="):
         m.embed(drawing, maps, steps=1)
     g = m.encode_geometry(maps)
+    zs = m.full_code(z[: m.net_z_dim], preset_weights("sc0"))  # a code selecting suggestive c.
     with pytest.raises(BundleError, match="bands="):
-        m.generate(g, z, maps.data)
-    out = m.generate(g, z, maps.data, bands=bands)
+        m.generate(g, zs, maps.data)
+    out = m.generate(g, zs, maps.data, bands=bands)
     plain_out = plain.generate(g, z[: m.net_z_dim], maps.data)
-    np.testing.assert_allclose(out, np.maximum(plain_out, m.selection.apply(plain_out, w, bands)))
+    sc = np.max(bands[1:5], axis=0)
+    np.testing.assert_allclose(out, np.maximum(plain_out, sc))
     z0 = m.encode_style(drawing, maps, bands=bands)
     assert z0.shape == (m.z_dim,)
     np.testing.assert_allclose(z0[m.net_z_dim :], w)
@@ -231,3 +234,26 @@ def test_old_keyframes_are_reembedded_for_a_selection_bundle(sel_model, tmp_path
     want = sel_model.selection.fit(drawn, frame_bands(seq, 0.0, sel_model.size))
     np.testing.assert_array_equal(keys.codes[0, sel_model.net_z_dim :], want)
     assert want[0] == 1.0
+
+
+def test_only_the_families_a_code_draws_are_extracted(spot):
+    full = frame_bands(spot, 5.0, (96, 96))
+    assert groups_for(preset_weights("rv1")) == ("rv",)  # the contours are G's to draw
+    seq = ls.open_stage(str(SHOT))  # a fresh cache
+    part = frame_bands(seq, 5.0, (96, 96), groups=("rv",))
+    np.testing.assert_array_equal(part[5:9], full[5:9])
+    assert not part[[0, 1, 2, 3, 4, 9, 10, 11, 12]].any()
+    # asking for more later extracts the union, not a second partial pass
+    more = frame_bands(seq, 5.0, (96, 96), groups=("sc",))
+    np.testing.assert_array_equal(more[1:9], full[1:9])
+
+
+def test_a_contours_only_code_draws_g_alone_without_bands(sel_model, spot):
+    m = sel_model
+    maps = ls.geometry_maps(spot, 3.0, size=m.size)
+    g = m.encode_geometry(maps)
+    z = m.full_code(m.presets["default"][: m.net_z_dim], preset_weights("canny0"))
+    assert not m.needs_bands(z)
+    np.testing.assert_array_equal(
+        m.generate(g, z, maps.data), ls.load_model(TINY).generate(g, z[: m.net_z_dim], maps.data)
+    )

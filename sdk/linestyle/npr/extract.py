@@ -207,17 +207,26 @@ def layers(
     renderer: str = "auto",
     width: float | None = None,
     buffer=None,
+    groups: Iterable[str] | None = None,
 ) -> Layers:
     """The 13 layer drawings of frame ``t``: ``(H, W)`` float32 each, ink = 1.
 
     Every family is extracted once; each level is a mask over its segments, drawn from one shared
     set of stroke candidates per family. The drawing of a union of layers is their pixelwise maximum.
+    ``groups`` (a subset of ``"contours"``, ``"sc"``, ``"rv"``, ``"ar"``; default all) extracts
+    only those; the other layers are blank.
     """
+    wanted = set(groups) if groups is not None else {"contours", "sc", "rv", "ar"}
+    unknown = wanted - {"contours", "sc", "rv", "ar"}
+    if unknown:
+        raise ConfigError(f"unknown layer group(s) {sorted(unknown)}; use contours, sc, rv, ar")
+    families = [f for g in ("contours", "sc", "rv", "ar") if g in wanted
+                for f in (("contours",) if g == "contours" else _LAYER_FAMILIES[g])]  # fmt: skip
     lines = extract(
         seq,
         t,
         size,
-        lines=("contours", "suggestive", "ridges", "valleys", "apparent"),
+        lines=tuple(families) or ("contours",),
         renderer=renderer,
         buffer=buffer,
     )
@@ -228,8 +237,15 @@ def layers(
     a, b = lines.points[starts], lines.points[starts + 1]
     poly_of_seg = lines.segment_polyline()
     seg_family = lines.family[poly_of_seg]
-    groups = {"contours": ("contours", "boundaries"), **_LAYER_FAMILIES}
-    for prefix, fams in groups.items():
+    group_families = {"contours": ("contours", "boundaries"), **_LAYER_FAMILIES}
+    for prefix, fams in group_families.items():
+        if prefix not in wanted:
+            blank = np.zeros((size[1], size[0]), np.float32)
+            for name in (
+                ("contours",) if prefix == "contours" else [f"{prefix}{v}" for v in range(4)]
+            ):
+                out[name] = blank
+            continue
         idx = np.flatnonzero(np.isin(seg_family, [family_code(f) for f in fams]))
         st = stamp(a[idx], b[idx], size, width)
         if prefix == "contours":

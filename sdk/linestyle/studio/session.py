@@ -418,10 +418,11 @@ class StudioSession:
                 fs.png = {}
             return fs.version
 
-    def _bands(self, times: list[float]) -> np.ndarray:
-        """(B, 13, H, W) line-selection bands of the frames (the active line set's, with sets)."""
+    def _bands(self, times: list[float], codes=None) -> np.ndarray:
+        """(B, 13, H, W) line-selection bands of the frames (the active line set's, with sets);
+        with ``codes``, only the families they draw."""
         with self.geometry_lock:
-            return self.cache.bands(times)
+            return self.cache.bands(times, None, codes)
 
     def _generate(self, times: list[float], codes: np.ndarray) -> np.ndarray:
         from ..selection import add_selected, generator_codes
@@ -446,7 +447,7 @@ class StudioSession:
         else:
             out = np.asarray(self.model.generate(g, codes, maps), np.float32)
         out = out.reshape(len(times), self.size[1], self.size[0])
-        return add_selected(self.model, out, full, lambda: self._bands(times))
+        return add_selected(self.model, out, full, lambda: self._bands(times, full))
 
     def regenerate(self, ctx: JobContext | None, focus: float, span=(0.0, 1.0)) -> int:
         """Redraw every frame whose code or stage differs from its target, nearest ``focus``
