@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["chamfer", "fill_motion", "flicker", "flicker_sequence", "warp"]
+__all__ = ["MotionAtPoints", "chamfer", "fill_motion", "flicker", "flicker_sequence", "warp"]
 
 
 def fill_motion(motion: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
@@ -34,6 +34,79 @@ def fill_motion(motion: np.ndarray, valid: np.ndarray | None = None) -> np.ndarr
         return np.zeros_like(motion)
     _, (iy, ix) = ndimage.distance_transform_edt(~valid, return_indices=True)
     return motion[iy, ix]
+
+
+class MotionAtPoints:
+    """A motion field (H, W, 2) sampled at points as if :func:`fill_motion` had filled it.
+
+    ``MotionAtPoints(motion).at(points)`` equals bilinear sampling (edges clamped) of
+    ``fill_motion(motion)`` at pixel positions ``points`` (n, 2) (x, y; pixel centres at j + ½),
+    up to the choice among equally near valid pixels, without filling the whole frame: only the
+    up-to-four pixels around each point that have no motion are filled, from the nearest valid
+    pixel on the boundary of the valid region (a k-d tree of those, built once). Stroke tracking
+    and dash phases warp a few thousand points per frame; a full fill is a distance transform of
+    the frame (most of the per-frame cost at 256², more at delivery sizes).
+    """
+
+    def __init__(self, motion: np.ndarray):
+        self.field = np.asarray(motion, dtype=np.float32)
+        self.valid = np.all(np.isfinite(self.field), axis=-1)
+        self._all = bool(self.valid.all())
+        self._none = not self._all and not bool(self.valid.any())
+        self._tree = None
+
+    def _nearest_valid(self, flat: np.ndarray) -> np.ndarray:
+        """Flat indices of the nearest valid pixel to each (invalid) flat pixel index."""
+        h, w = self.valid.shape
+        if self._tree is None:
+            from scipy.spatial import cKDTree
+
+            v = self.valid
+            inner = v.copy()  # valid pixels whose 4 neighbours are all valid cannot be nearest
+            inner[1:, :] &= v[:-1, :]
+            inner[:-1, :] &= v[1:, :]
+            inner[:, 1:] &= v[:, :-1]
+            inner[:, :-1] &= v[:, 1:]
+            edge = np.flatnonzero(v & ~inner)
+            self._edge = edge
+            self._tree = cKDTree(np.column_stack([edge // w, edge % w]).astype(np.float64))
+        _, k = self._tree.query(np.column_stack([flat // w, flat % w]).astype(np.float64))
+        return self._edge[k]
+
+    def at(self, points: np.ndarray) -> np.ndarray:
+        """(n, 2) motion (dx, dy) at pixel positions ``points`` (n, 2)."""
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        if len(points) == 0 or self._none:
+            return np.zeros((len(points), 2))
+        h, w = self.valid.shape
+        y = points[:, 1] - 0.5
+        x = points[:, 0] - 0.5
+        y0, x0 = np.floor(y), np.floor(x)
+        fy, fx = y - y0, x - x0
+        y0, x0 = y0.astype(np.int64), x0.astype(np.int64)
+        out = np.zeros((len(points), 2))
+        flat_field = self.field.reshape(-1, 2)
+        corners = []
+        for dy, dx, wt in (
+            (0, 0, (1 - fy) * (1 - fx)),
+            (0, 1, (1 - fy) * fx),
+            (1, 0, fy * (1 - fx)),
+            (1, 1, fy * fx),
+        ):
+            yy = np.clip(y0 + dy, 0, h - 1)
+            xx = np.clip(x0 + dx, 0, w - 1)
+            corners.append((yy * w + xx, wt))
+        if not self._all:
+            flat = np.concatenate([c for c, _ in corners])
+            bad = ~self.valid.reshape(-1)[flat]
+            if bad.any():
+                uniq, inv = np.unique(flat[bad], return_inverse=True)
+                flat[np.flatnonzero(bad)] = self._nearest_valid(uniq)[inv]
+            n = len(points)
+            corners = [(flat[i * n : (i + 1) * n], wt) for i, (_, wt) in enumerate(corners)]
+        for c, wt in corners:
+            out += wt[:, None] * flat_field[c]
+        return out
 
 
 def warp(image: np.ndarray, motion: np.ndarray) -> np.ndarray:

@@ -135,8 +135,21 @@ def line_ink(drawing: np.ndarray) -> np.ndarray:
     d = np.clip(np.nan_to_num(np.asarray(drawing, dtype=np.float32)), 0.0, None)
     if d.ndim != 2:
         return d
-    level = ndimage.maximum_filter(d, size=LINE_WINDOW, mode="constant")
-    return np.clip(d / np.maximum(level, LINE_FLOOR), 0.0, 1.0)
+    # Where no pixel within reach reaches the floor the level is the floor: d / floor. Only the
+    # box around ink at or over the floor needs the window maximum.
+    out = np.clip(d / LINE_FLOOR, 0.0, 1.0)
+    rows = np.flatnonzero((d >= LINE_FLOOR).any(axis=1))
+    if rows.size:
+        cols = np.flatnonzero((d >= LINE_FLOOR).any(axis=0))
+        m = LINE_WINDOW // 2 + 1
+        r0, r1 = max(rows[0] - m, 0), min(rows[-1] + 1 + m, d.shape[0])
+        c0, c1 = max(cols[0] - m, 0), min(cols[-1] + 1 + m, d.shape[1])
+        sub = d[r0:r1, c0:c1]
+        level = ndimage.maximum_filter(sub, size=LINE_WINDOW, mode="constant")
+        # (at the frame's edge "constant" pads with 0, as on the whole frame; inside, the box's
+        # margin is under the floor, so a window reaching past it sees the same maximum)
+        out[r0:r1, c0:c1] = np.clip(sub / np.maximum(level, LINE_FLOOR), 0.0, 1.0)
+    return out
 
 
 def generated_strokes(drawing: np.ndarray) -> list[Stroke]:
@@ -197,9 +210,16 @@ def _envelope(u: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
 
 def apply_envelope(stroke: Stroke, start: np.ndarray, end: np.ndarray) -> Stroke:
     """The stroke with its thickness multiplied by the end-taper envelope."""
-    s = _arc(stroke.points)
-    closed = len(stroke.points) > 3 and np.allclose(stroke.points[0], stroke.points[-1])
-    if s[-1] <= 0 or closed:  # a closed stroke has no ends to taper
+    pts = stroke.points
+    closed = len(pts) > 3 and bool(
+        np.all(np.abs(pts[0] - pts[-1]) <= 1e-8 + 1e-5 * np.abs(pts[-1]))
+    )
+    if closed:  # a closed stroke has no ends to taper
+        return stroke
+    if np.all(start >= 1.0) and np.all(end >= 1.0) and np.all(start <= 1.0) and np.all(end <= 1.0):
+        return stroke  # a flat envelope (no taper learned) changes nothing
+    s = _arc(pts)
+    if s[-1] <= 0:
         return stroke
     return stroke.replace(thickness=stroke.thickness * _envelope(s / s[-1], start, end))
 
@@ -801,17 +821,12 @@ def _resample_to(stroke: Stroke, n: int) -> np.ndarray:
     return resample([stroke], n)[0]
 
 
-def _warp(points: np.ndarray, filled) -> np.ndarray:
-    """Points moved by a motion field already filled (:func:`linestyle.metrics.fill_motion`)."""
-    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    if filled is None or len(points) == 0:
-        return points.copy()
-    from scipy import ndimage
+def _warp(points: np.ndarray, motion) -> np.ndarray:
+    """Points moved by a motion field (a :class:`linestyle.metrics.MotionAtPoints`, an array, or
+    None)."""
+    from .coherence import warp_points
 
-    coords = np.stack([points[:, 1] - 0.5, points[:, 0] - 0.5])
-    dx = ndimage.map_coordinates(filled[..., 0], coords, order=1, mode="nearest")
-    dy = ndimage.map_coordinates(filled[..., 1], coords, order=1, mode="nearest")
-    return points + np.column_stack([dx, dy])
+    return warp_points(points, motion)
 
 
 def _carried_phase(state: dict, stroke: Stroke, phase0: float, period: float, motion) -> float:
@@ -983,11 +998,11 @@ class AppearanceStyler:
         """Track and restyle one frame's strokes (in time order); ``motion`` maps the previous
         frame's pixels to this one's. Sets :attr:`darkness` to the frame's ink level."""
         if motion is not None:
-            from ..metrics import fill_motion
+            from ..metrics import MotionAtPoints
 
-            # Filled once: tracking, settling and every dash phase warp points with it (each
-            # warp would otherwise fill the field again — the distance transform of the frame).
-            motion = fill_motion(np.asarray(motion, dtype=np.float32))
+            # One sampler per frame: tracking and every dash phase warp points with it, and it
+            # fills the undefined motion only where those points need it (not the whole frame).
+            motion = MotionAtPoints(motion)
         w = self.weights(t)
         lead = int(np.argmax(w))
         strokes = orient([s for s in strokes if len(s) >= 1], self.appearances[lead].direction)
@@ -1014,6 +1029,7 @@ class AppearanceStyler:
         self.darkness = float(
             np.clip(sum(w[j] * self.appearances[j].darkness for j in active), 0.05, 1.0)
         )
+        start, end = np.clip(start, 0, 1.5), np.clip(end, 0, 1.5)
         out: list[Stroke] = []
         for i, (src, track) in enumerate(zip(tracked, tracks)):
             if len(active) == 1:
@@ -1022,7 +1038,7 @@ class AppearanceStyler:
                 n = max(len(per[j][i]) for j in active)
                 xyw = sum(w[j] * _resample_to(per[j][i], n) for j in active)
                 s = Stroke(xyw[:, :2], np.maximum(xyw[:, 2], 0.05), id=src.id, family=src.family)
-            s = apply_envelope(s, np.clip(start, 0, 1.5), np.clip(end, 0, 1.5))
+            s = apply_envelope(s, start, end)
             if on > 0.5 and off > 0.5:
                 phase = _carried_phase(track.state, s, float(phase0), on + off, motion)
                 out.extend(dash_stroke(s, on, off, phase))

@@ -107,47 +107,65 @@ def replay_times(
     return sorted(float(t) for t in set(drawn) if start <= t <= hi)
 
 
-def warp_points(points: np.ndarray, motion: np.ndarray | None) -> np.ndarray:
+def warp_points(points: np.ndarray, motion) -> np.ndarray:
     """Move pixel positions ``points (n, 2)`` (x, y) by a motion field ``(H, W, 2)`` (dx, dy).
 
-    The field is sampled bilinearly at the points; undefined (NaN) motion is first filled from
-    the nearest pixel that has one. ``motion=None`` returns the points unchanged.
+    The field is sampled bilinearly at the points; undefined (NaN) motion is taken from the
+    nearest pixel that has one (as :func:`linestyle.metrics.fill_motion` fills it, but only
+    where the points need it). ``motion`` may also be a :class:`linestyle.metrics.MotionAtPoints`
+    (one per frame, shared by every warp of that frame); None returns the points unchanged.
     """
     points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     if motion is None or len(points) == 0:
         return points.copy()
-    from scipy import ndimage
+    from ..metrics import MotionAtPoints
 
-    from ..metrics import fill_motion
-
-    field_ = fill_motion(np.asarray(motion, dtype=np.float32))
-    coords = np.stack([points[:, 1] - 0.5, points[:, 0] - 0.5])  # pixel centres at (j+.5, i+.5)
-    dx = ndimage.map_coordinates(field_[..., 0], coords, order=1, mode="nearest")
-    dy = ndimage.map_coordinates(field_[..., 1], coords, order=1, mode="nearest")
-    return points + np.column_stack([dx, dy])
+    if not isinstance(motion, MotionAtPoints):
+        motion = MotionAtPoints(motion)
+    return points + motion.at(points)
 
 
 def _samples(
     strokes: Sequence[Stroke], spacing: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Points every ``spacing`` px along each stroke: xy (m, 2), stroke label (m,), arc in [0, 1]."""
-    pts, labels, arcs = [], [], []
-    for i, s in enumerate(strokes):
-        p = s.points
-        seg = np.linalg.norm(np.diff(p, axis=0), axis=1) if len(p) > 1 else np.zeros(0)
-        arc = np.concatenate([[0.0], np.cumsum(seg)])
-        total = arc[-1]
-        n = max(int(np.ceil(total / spacing)) + 1, 2)
-        g = np.linspace(0.0, total, n)
-        if total > 0:
-            pts.append(np.column_stack([np.interp(g, arc, p[:, 0]), np.interp(g, arc, p[:, 1])]))
-        else:
-            pts.append(np.repeat(p[:1], n, axis=0))
-        labels.append(np.full(n, i))
-        arcs.append(g / total if total > 0 else np.zeros(n))
-    if not pts:
+    """Points every ``spacing`` px along each stroke: xy (m, 2), stroke label (m,), arc in [0, 1].
+
+    All strokes at once: they are laid end to end on one arc axis (a gap of 1 between strokes)
+    and sampled with one interpolation per coordinate."""
+    if not strokes:
         return np.zeros((0, 2)), np.zeros(0, np.int64), np.zeros(0)
-    return np.concatenate(pts), np.concatenate(labels), np.concatenate(arcs)
+    pts = [np.asarray(s.points, dtype=np.float64).reshape(-1, 2) for s in strokes]
+    counts = np.array([len(p) for p in pts], np.int64)
+    data = np.concatenate(pts)
+    k = len(pts)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    owner_pt = np.repeat(np.arange(k), counts)
+    seg = np.linalg.norm(np.diff(data, axis=0), axis=1) if len(data) > 1 else np.zeros(0)
+    seg[starts[1:] - 1] = 0.0  # no segment from one stroke's last point to the next's first
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    arc -= arc[starts][owner_pt]
+    total = arc[starts + counts - 1]
+    n = np.maximum(np.ceil(total / spacing).astype(np.int64) + 1, 2)
+    labels = np.repeat(np.arange(k), n)
+    first = np.concatenate([[0], np.cumsum(n)[:-1]])
+    j = np.arange(labels.size) - first[labels]
+    frac = j / (n[labels] - 1.0)
+    g = frac * total[labels]  # np.linspace(0, total, n) per stroke
+    # One axis: stroke i occupies [base_i, base_i + total_i], base_i = Σ_{<i} (total + 1).
+    base = np.concatenate([[0.0], np.cumsum(total + 1.0)[:-1]])
+    axis = base[owner_pt] + arc
+    # a zero-length stroke gives n copies of its first point (np.interp picks the first of ties)
+    xy = np.column_stack(
+        [
+            np.interp(base[labels] + g, axis, data[:, 0]),
+            np.interp(base[labels] + g, axis, data[:, 1]),
+        ]
+    )
+    zero = total[labels] <= 0
+    if zero.any():
+        xy[zero] = data[starts[labels[zero]]]
+    arcs = np.where(total[labels] > 0, frac, 0.0)
+    return xy, labels, arcs
 
 
 @dataclass(frozen=True)
@@ -195,6 +213,11 @@ def match_strokes(
     none = Match(*(np.zeros(0, np.int64),) * 2, np.zeros(0), np.zeros(0, bool), np.zeros(0))
     if not previous or not current:
         return none
+    if motion is not None:
+        from ..metrics import MotionAtPoints
+
+        if not isinstance(motion, MotionAtPoints):
+            motion = MotionAtPoints(motion)  # one sampler for both warps below
     pp, pl, pa = _samples(previous, spacing)
     pp = warp_points(pp, motion)
     cp, cl, ca = _samples(current, spacing)

@@ -81,8 +81,6 @@ def thin(mask: np.ndarray, max_iter: int | None = None) -> np.ndarray:
     -------
     (H, W) bool skeleton.
     """
-    from scipy import ndimage
-
     mask = np.asarray(mask).astype(bool)
     out = np.zeros(mask.shape, bool)
     if not mask.any():
@@ -90,17 +88,30 @@ def thin(mask: np.ndarray, max_iter: int | None = None) -> np.ndarray:
     rows = np.flatnonzero(mask.any(axis=1))
     cols = np.flatnonzero(mask.any(axis=0))
     r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
-    # Work on the bounding box with a one-pixel paper border (the image edge counts as paper).
+    # Work on the bounding box with a one-pixel paper border (the image edge counts as paper),
+    # and only on the ink pixels left: a drawing is mostly paper, and each pass deletes some
+    # ink. The neighbourhood code of every remaining pixel is gathered from its 8 neighbours
+    # (bit k = the k-th of E, NE, N, NW, W, SW, S, SE), all before any deletion (parallel).
     skel = np.pad(mask[r0:r1, c0:c1], 1).astype(np.uint8)
+    w = skel.shape[1]
+    flat = skel.reshape(-1)
+    offsets = np.array([1, 1 - w, -w, -w - 1, -1, w - 1, w, w + 1], np.int64)
+    idx = np.flatnonzero(flat)
     luts = _thinning_luts()
     passes = 0
     while max_iter is None or passes < max_iter:
-        before = int(skel.sum())
+        changed = False
         for lut in luts:
-            code = ndimage.correlate(skel, _CODE_MASK, mode="constant")
-            skel[lut[code] & (skel > 0)] = 0
+            code = np.zeros(len(idx), np.uint8)
+            for bit, off in enumerate(offsets):
+                code |= flat[idx + off] << np.uint8(bit)
+            gone = lut[code]
+            if gone.any():
+                flat[idx[gone]] = 0
+                idx = idx[~gone]
+                changed = True
         passes += 1
-        if int(skel.sum()) == before:
+        if not changed:
             break
     out[r0:r1, c0:c1] = skel[1:-1, 1:-1] > 0
     return out
@@ -122,6 +133,22 @@ class SkeletonGraph:
     ends: np.ndarray
     closed: np.ndarray
     junctions: np.ndarray
+
+
+def _bbox(mask: np.ndarray, margin: int) -> tuple[int, int, int, int] | None:
+    """(r0, r1, c0, c1) of the ink of ``mask`` grown by ``margin`` px (clipped to the image);
+    None when there is none. Drawings are mostly paper: the per-pixel work runs on this box."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(mask.any(axis=0))
+    h, w = mask.shape
+    return (
+        max(int(rows[0]) - margin, 0),
+        min(int(rows[-1]) + 1 + margin, h),
+        max(int(cols[0]) - margin, 0),
+        min(int(cols[-1]) + 1 + margin, w),
+    )
 
 
 def _pixel_edges(skel: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -158,10 +185,16 @@ def skeleton_graph(skel: np.ndarray) -> SkeletonGraph:
     from scipy.sparse import csgraph
 
     skel = np.asarray(skel, bool)
+    empty = SkeletonGraph([], np.zeros((0, 2), np.int64), np.zeros(0, bool), np.zeros((0, 2)))
+    box = _bbox(skel, 0)
+    if box is None:
+        return empty
+    # On the skeleton's bounding box (the same graph; row-major node order is kept), offset back.
+    r_off, c_off = box[0], box[2]
+    skel = skel[box[0] : box[1], box[2] : box[3]]
     h, w = skel.shape
     pix, a, b = _pixel_edges(skel)
     n = len(pix)
-    empty = SkeletonGraph([], np.zeros((0, 2), np.int64), np.zeros(0, bool), np.zeros((0, 2)))
     if n == 0:
         return empty
     node = np.full(h * w, -1, np.int64)
@@ -169,7 +202,7 @@ def skeleton_graph(skel: np.ndarray) -> SkeletonGraph:
     a, b = node[a], node[b]
     degree = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
     is_junction = degree >= 3
-    rows, cols = pix // w, pix % w
+    rows, cols = pix // w + r_off, pix % w + c_off
 
     # Junctions: connected groups of junction pixels.
     jj_edge = is_junction[a] & is_junction[b]
@@ -259,6 +292,49 @@ def _odd_reflect_smooth(values: np.ndarray, sigma: float, closed: bool) -> np.nd
     return ndimage.gaussian_filter1d(padded, sigma, axis=0, mode="nearest")[r : r + len(values)]
 
 
+def _smooth_all(values: list, sigma: float, closed: list) -> list:
+    """:func:`_odd_reflect_smooth` of every array of ``values`` (each (n, c)), in one filter
+    call: each is padded as that function pads it (odd reflection, then the filter's "nearest"
+    extension; periodic when closed) to the kernel's reach and all are filtered end to end,
+    so no kernel reaches into a neighbour. Equal to smoothing one by one."""
+    if sigma <= 0 or not values:
+        return list(values)
+    from scipy import ndimage
+
+    reach = int(4.0 * float(sigma) + 0.5)  # gaussian_filter1d's kernel radius (truncate = 4)
+    blocks, where = [], []
+    at = 0
+    for v, is_closed in zip(values, closed):
+        n = len(v)
+        if n < 3:
+            where.append(None)
+            continue
+        if is_closed:
+            pad = reach
+            block = v[np.arange(-pad, n + pad) % n]
+        else:
+            r = min(int(np.ceil(4 * sigma)), n - 1)
+            pad = max(r, reach)
+            head = 2 * v[:1] - v[r:0:-1]
+            tail = 2 * v[-1:] - v[-2 : -r - 2 : -1]
+            block = np.concatenate(
+                [
+                    np.repeat(head[:1], pad - r, axis=0),
+                    head,
+                    v,
+                    tail,
+                    np.repeat(tail[-1:], pad - r, axis=0),
+                ]
+            )
+        blocks.append(block)
+        where.append((at + pad, n))
+        at += len(block)
+    if not blocks:
+        return list(values)
+    out = ndimage.gaussian_filter1d(np.concatenate(blocks), sigma, axis=0, mode="nearest")
+    return [v if w is None else out[w[0] : w[0] + w[1]] for v, w in zip(values, where)]
+
+
 def _tangent(points: np.ndarray, near: float, far: float) -> np.ndarray:
     """Unit direction leaving ``points[0]`` along the polyline, measured between arc ``near..far``."""
     seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
@@ -279,8 +355,11 @@ def _centres(pixels: np.ndarray) -> np.ndarray:
     return np.column_stack([pixels[:, 1] + 0.5, pixels[:, 0] + 0.5]).astype(np.float64)
 
 
-def _half_widths(ink: np.ndarray, mask: np.ndarray, skel: np.ndarray) -> np.ndarray:
-    """Half stroke width (px) at every pixel, meaningful on the skeleton.
+def _half_widths(
+    ink: np.ndarray, mask: np.ndarray, skel: np.ndarray, extra: np.ndarray | None = None
+) -> np.ndarray:
+    """Half stroke width (px) on the skeleton pixels (and the ``extra`` (n, 2) (row, col)
+    pixels); 0.5 elsewhere.
 
     The distance transform gives ``edt − ½`` (see the module docstring), but thresholding loses
     the sub-pixel part: a 1.2 px and a 1.9 px line both threshold to two pixel rows. An
@@ -288,25 +367,85 @@ def _half_widths(ink: np.ndarray, mask: np.ndarray, skel: np.ndarray) -> np.ndar
     window divided by the skeleton length in it measures w to a fraction of a pixel; it is
     trusted within ±½ px of the distance-transform estimate (ends, junctions and neighbouring
     strokes disturb it).
+
+    Only the pixels asked for are evaluated (a drawing is mostly paper): the distance to the
+    nearest paper pixel by a k-d tree of the paper pixels that touch ink (the nearest paper
+    pixel of an ink pixel always does), the window sums from summed-area tables of the ink's
+    box (``uniform_filter``'s reflection at the frame's edges included).
     """
     from scipy import ndimage
+    from scipy.spatial import cKDTree
 
-    edt = ndimage.distance_transform_edt(mask)
+    out = np.full(mask.shape, 0.5)
+    box = _bbox(mask, 1)
+    if box is None:
+        return out
+    hh, ww = mask.shape
+    sk_r, sk_c = np.nonzero(skel)
+    q_r, q_c = sk_r, sk_c
+    if extra is not None and len(extra):
+        q_r = np.concatenate([sk_r, np.asarray(extra)[:, 0]]).astype(np.int64)
+        q_c = np.concatenate([sk_c, np.asarray(extra)[:, 1]]).astype(np.int64)
+    if q_r.size == 0:
+        return out
+    # Distance to the nearest paper pixel (centre to centre), as distance_transform_edt(mask).
+    r0, r1, c0, c1 = box
+    sub = mask[r0:r1, c0:c1]
+    near = np.zeros_like(sub)  # paper with an ink 4-neighbour (inside the frame)
+    near[1:, :] |= sub[:-1, :]
+    near[:-1, :] |= sub[1:, :]
+    near[:, 1:] |= sub[:, :-1]
+    near[:, :-1] |= sub[:, 1:]
+    near &= ~sub
+    pr, pc = np.nonzero(near)
+    if pr.size:
+        tree = cKDTree(np.column_stack([pr + r0, pc + c0]).astype(np.float64))
+        edt, _ = tree.query(np.column_stack([q_r, q_c]).astype(np.float64))
+        edt = np.where(mask[q_r, q_c], edt, 0.0)
+    else:  # no paper at all: the frame is ink
+        edt = ndimage.distance_transform_edt(mask)[q_r, q_c]
     coarse = np.maximum(edt - 0.5, 0.5)
-    h, w = skel.shape
-    pix, a, b = _pixel_edges(skel)
-    length = np.zeros(h * w)
+    on = coarse[: sk_r.size]
+    win = int(2 * np.ceil(np.median(on) if on.size else 1.0) + 5)
+    half = win // 2
+    # Window sums at the query pixels: ink on the mask grown by one pixel (4-neighbours), and
+    # skeleton length (½ of each incident edge). Box with ``half`` px of margin, reflected
+    # ("reflect": d c b a | a b c d) where it meets the frame's edge, then integral images.
+    r0, r1, c0, c1 = _bbox(mask, half + 2)
+    m = mask[r0:r1, c0:c1]
+    grown = m.copy()
+    grown[1:, :] |= m[:-1, :]
+    grown[:-1, :] |= m[1:, :]
+    grown[:, 1:] |= m[:, :-1]
+    grown[:, :-1] |= m[:, 1:]
+    # the frame's edge is not dilated across (binary_dilation's border is paper)
+    mass = np.where(grown, ink[r0:r1, c0:c1], 0.0)
+    sk = skel[r0:r1, c0:c1]
+    h, w = sk.shape
+    pix, a, b = _pixel_edges(sk)
     seg = np.where((a // w != b // w) & (a % w != b % w), np.sqrt(2.0), 1.0)
-    np.add.at(length, a, 0.5 * seg)
-    np.add.at(length, b, 0.5 * seg)
+    length = np.bincount(a, 0.5 * seg, minlength=h * w) + np.bincount(b, 0.5 * seg, minlength=h * w)
     lonely = np.bincount(np.concatenate([a, b]), minlength=h * w)[pix] == 0
     length[pix[lonely]] = 1.0
-    on = coarse[skel]
-    win = int(2 * np.ceil(np.median(on) if on.size else 1.0) + 5)
-    mass = ndimage.uniform_filter(np.where(mask | ndimage.binary_dilation(mask), ink, 0.0), win)
-    run = ndimage.uniform_filter(length.reshape(h, w), win)
-    fine = 0.5 * mass / np.maximum(run, 1e-6)
-    return np.clip(fine, np.maximum(coarse - 0.5, 0.5), coarse + 0.5)
+    pads = (
+        (half if r0 == 0 else 0, half if r1 == hh else 0),
+        (half if c0 == 0 else 0, half if c1 == ww else 0),
+    )
+
+    def window_sums(values: np.ndarray) -> np.ndarray:
+        v = np.asarray(values, dtype=np.float64)
+        v = np.pad(v, pads, mode="symmetric") if any(map(any, pads)) else v
+        sat = np.zeros((v.shape[0] + 1, v.shape[1] + 1))
+        np.cumsum(np.cumsum(v, axis=0), axis=1, out=sat[1:, 1:])
+        y = q_r - r0 + pads[0][0]
+        x = q_c - c0 + pads[1][0]
+        ya, yb = y - half, y + half + 1
+        xa, xb = x - half, x + half + 1
+        return sat[yb, xb] - sat[ya, xb] - sat[yb, xa] + sat[ya, xa]
+
+    fine = 0.5 * window_sums(mass) / np.maximum(window_sums(length.reshape(h, w)), 1e-6 * win * win)
+    out[q_r, q_c] = np.clip(fine, np.maximum(coarse - 0.5, 0.5), coarse + 0.5)
+    return out
 
 
 def vectorise(
@@ -353,7 +492,17 @@ def vectorise(
         )
     skel = thin(mask)
     graph = skeleton_graph(skel)
-    half_width = _half_widths(ink, mask, skel)
+    jpix = (
+        np.column_stack(
+            [
+                np.clip(np.rint(graph.junctions[:, 0]).astype(int), 0, ink.shape[0] - 1),
+                np.clip(np.rint(graph.junctions[:, 1]).astype(int), 0, ink.shape[1] - 1),
+            ]
+        )
+        if len(graph.junctions)
+        else None
+    )
+    half_width = _half_widths(ink, mask, skel, jpix)
     edt = half_width  # junction radii below use the same estimate
     branches = [_centres(p) for p in graph.branches]
     radius = [half_width[p[:, 0], p[:, 1]] for p in graph.branches]
@@ -477,6 +626,7 @@ def vectorise(
         walks.append(walk(int(k), True))
 
     strokes: list[Stroke] = []
+    chains: list[tuple[np.ndarray, bool]] = []
     for seq, through_loop in walks:
         pts_parts, rad_parts = [], []
         for k, fwd in seq:
@@ -499,13 +649,16 @@ def vectorise(
         is_closed = through_loop or (len(seq) == 1 and closed[seq[0][0]])
         if is_closed and len(pts) > 1 and np.allclose(pts[0], pts[-1]):
             pts, rad = pts[:-1], rad[:-1]
-        smoothed = _odd_reflect_smooth(pts, smooth, is_closed)
+        chains.append((np.column_stack([pts, rad]), bool(is_closed)))
+    # Smoothing of positions and widths, all strokes in one filter call (_smooth_all).
+    smoothed_all = _smooth_all([c for c, _ in chains], smooth, [z for _, z in chains])
+    for (raw, is_closed), smoothed in zip(chains, smoothed_all):
+        pts, rad = raw[:, :2], smoothed[:, 2]
         # Move no point by more than MAX_SHIFT: enough to flatten pixel staircases (≤ ½ px),
         # not enough to round off a sharp corner.
-        shift = smoothed - pts
+        shift = smoothed[:, :2] - pts
         norm = np.linalg.norm(shift, axis=1, keepdims=True)
         pts = pts + shift * np.minimum(1.0, MAX_SHIFT / np.maximum(norm, 1e-12))
-        rad = _odd_reflect_smooth(rad, smooth, is_closed)
         if is_closed:
             pts, rad = np.vstack([pts, pts[:1]]), np.concatenate([rad, rad[:1]])
         length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()) if len(pts) > 1 else 0
