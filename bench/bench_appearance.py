@@ -123,9 +123,11 @@ def run_shot(name, stage_path, model, t0, size, figures, embed_steps, only=()):
     maps = {t: ls.geometry_maps(seq, t, size=size) for t in times}
     g = {t: model.encode_geometry(maps[t]) for t in times}
     from linestyle.render import preset_code
+    from linestyle.selection import bands_for
 
+    bands = {t: bands_for(model, seq, t, size) for t in times}  # line selection (#22), if any
     z_default = preset_code(model)
-    generic0 = model.generate(g[t0], z_default, maps[t0].data)
+    generic0 = model.generate(g[t0], z_default, maps[t0].data, **bands[t0])
     lines = [s for s in vectorise(generic0) if s.length >= 4]
     motion = SequenceMotion(seq, size)
     results = {}
@@ -135,15 +137,15 @@ def run_shot(name, stage_path, model, t0, size, figures, embed_steps, only=()):
             continue
         key = rasterise(strokes, size)
         t_e = time.perf_counter()
-        z, rep = model.embed(key, maps[t0], steps=embed_steps, time_budget=30.0)
+        z, rep = model.embed(key, maps[t0], steps=embed_steps, time_budget=30.0, **bands[t0])
         t_e = time.perf_counter() - t_e
-        app = keyframe_appearance(model, key, maps[t0], z)
+        app = keyframe_appearance(model, key, maps[t0], z, **bands[t0])
         styler = AppearanceStyler({t0: app}, size)
         prev = None
         gen, out, out_strokes, inputs, cost = {}, {}, {}, {}, []
         for t in times:
             t1, c1 = time.perf_counter(), time.process_time()
-            gen[t] = model.generate(g[t], z, maps[t].data)
+            gen[t] = model.generate(g[t], z, maps[t].data, **bands[t])
             tg, cg = time.perf_counter() - t1, time.process_time() - c1
             tm = time.perf_counter()
             mv = motion(prev, t) if prev is not None else None  # stroke identity needs them

@@ -71,6 +71,8 @@ def main() -> None:
                 "maps": stats.maps / n,
                 "geonet": stats.geonet / n,
                 "generate": stats.generate / n,
+                # the NPR bands of the families the codes select (bundles with line selection)
+                "selection": stats.extra.get("selection_s", 0.0) / n,
                 "write": t_write / n,
                 "total": total / n,
                 "replace_shot": t_replace,
@@ -91,7 +93,10 @@ def main() -> None:
         f"frames, {args.repeats} repeats, threads {args.threads}"
     )
     print(f"{'stage':<28}{'s / frame':>12}")
-    for k in ("read", "maps", "geonet", "generate", "write", "total"):
+    if model.selection is not None:
+        w = [model.selection_weights(keys.at(t)) for t in (seq.time_codes[0], seq.time_codes[-1])]
+        print(f"line selection: keyframe codes draw {model.selection.groups(w) or 'no'} bands")
+    for k in ("read", "maps", "geonet", "generate", "selection", "write", "total"):
         print(f"{k:<28}{med[k]:>12.4f}")
     print(f"{'replace a keyframe: shot':<28}{med['replace_shot']:>12.3f}  (whole shot, g cached)")
     npr = statistics.median(npr_times)

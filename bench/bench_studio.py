@@ -125,7 +125,8 @@ def peer(seq, model, ink, t, budget) -> dict:
     cache = GeometryCache.of(seq, model, model.size)
     start = time.perf_counter()
     cpu0 = time.process_time()
-    z, _ = model.embed(ink, cache.maps(t), time_budget=budget, steps=100)
+    kw = {"bands": cache.bands([t])[0]} if model.selection is not None else {}
+    z, _ = model.embed(ink, cache.maps(t), time_budget=budget, steps=100, **kw)
     first = first_cpu = None
     for _frame in ls.render(seq, model, Keyframes({t: z}), size=model.size):
         if first is None:

@@ -109,6 +109,10 @@ def main(argv=None) -> None:
         model = ls.load_model(args.model, threads=args.threads)
     else:
         model = ls.load_model(threads=args.threads)
+    if getattr(model, "selection", None) is not None:
+        # this tool diagnoses the generator: its codes are z alone, drawn by G alone
+        print("line selection of the bundle is off here: diagnosing the generator alone")
+        model.selection, model.z_dim = None, model.net_z_dim
     data = open_dataset(args.data)
     shots = data.shots
     per_shot = max(1, args.frames // len(shots))

@@ -507,3 +507,24 @@ def test_map_gated_generator_exports_with_its_gradient(tmp_path):
     # the family probe is training-only: not an input or initialiser of any graph
     model = load_model(bundle, threads=1)
     assert "family" not in json.dumps(model.manifest["graphs"])
+
+
+def test_enable_line_selection_on_an_exported_bundle(tiny, tmp_path):
+    """issue 22: an exported bundle gains line selection in its manifest only (checksums still
+    hold), its codes grow by the 13 band weights and its fingerprint changes."""
+    import shutil
+
+    from linestyle.render import model_fingerprint
+    from linestyle_export.bundle import enable_line_selection
+
+    _, bundle = tiny
+    copy = shutil.copytree(bundle, tmp_path / "sel")
+    enable_line_selection(copy)
+    table = json.loads((copy / "manifest.json").read_text())["style_code"]["selection"]
+    assert table["tolerance_px"] == 1.0  # 2 px at 256², at least 1 px (tiny: 64²)
+    assert table["offset"] == json.loads((bundle / "manifest.json").read_text())["z_dim"]
+    plain, sel = load_model(bundle), load_model(copy)  # verify=True: the files are untouched
+    assert sel.z_dim == plain.z_dim + 13 and sel.selection.tolerance == 1.0
+    assert model_fingerprint(sel) != model_fingerprint(plain)
+    with pytest.raises(OutputError, match="not a bundle folder"):
+        enable_line_selection(tmp_path)

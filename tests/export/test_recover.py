@@ -30,7 +30,8 @@ def _generator_outputs(bundle: Path, seed: int = 5) -> np.ndarray:
     w, h = model.size
     maps = rng.random((2, model.map_channels, h, w), dtype=np.float32)
     g = model.encode_geometry(maps)
-    z = rng.standard_normal((2, model.z_dim)).astype(np.float32)
+    # the generator's code (a bundle with line selection has 13 more values, drawn from NPR bands)
+    z = rng.standard_normal((2, model.net_z_dim)).astype(np.float32)
     return np.asarray(model.generate(g, z, maps))
 
 
@@ -132,8 +133,14 @@ def test_default_bundle_records_the_shipped_checkpoint():
 def test_default_checkpoint_reexports_to_the_shipped_generator(tmp_path):
     from linestyle_export.bundle import export_checkpoint
 
-    again = export_checkpoint(DEFAULT_CKPT, tmp_path / "again", gradient=False, check=False)
+    shipped = json.loads((DEFAULT / "manifest.json").read_text())
+    again = export_checkpoint(
+        DEFAULT_CKPT, tmp_path / "again", gradient=False, check=False,
+        line_selection="style_code" in shipped,
+    )  # fmt: skip
     assert np.abs(_generator_outputs(again) - _generator_outputs(DEFAULT)).max() <= 1e-6
+    redone = json.loads((again / "manifest.json").read_text())
+    assert redone.get("style_code") == shipped.get("style_code")  # codes mean the same
 
 
 @pytest.mark.slow

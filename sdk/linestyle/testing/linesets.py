@@ -139,6 +139,7 @@ def style_separation(
     from ..linesets import LineSets, embed_line_set, npr_line_sets, render_line_sets
     from ..maps import geometry_maps
     from ..metrics import chamfer
+    from ..selection import bands_for
 
     sets = sets if isinstance(sets, LineSets) else LineSets(sets)
     assignment = sets.assign(seq)
@@ -154,7 +155,10 @@ def style_separation(
     keys = Keyframes()
     for i, name in enumerate(assignment.names):
         drawing = npr[(own[name], key_frame)].layers[name]
-        z, _, _ = embed_line_set(model, drawing, maps, labels, i, name, steps=steps)
+        z, _, _ = embed_line_set(
+            model, drawing, maps, labels, i, name, steps=steps,
+            **bands_for(model, seq, key_frame, size),
+        )  # fmt: skip
         keys.add(key_frame, z, line_set="" if name == "default" else name)
     layers = {
         f.time: f for f in render_line_sets(seq, model, sets, keys, size, [key_frame, *frames])
