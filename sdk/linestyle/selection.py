@@ -79,6 +79,8 @@ def bands_from_layers(layers: Mapping[str, np.ndarray]) -> np.ndarray:
 
 
 GROUPS = ("contours",) + FAMILIES
+#: how the contours' band is drawn (:meth:`Selection.apply`)
+CONTOURS = ("fill", "on", "off")
 
 
 def groups_for(weights, contours: bool = False) -> tuple[str, ...]:
@@ -213,7 +215,7 @@ class Selection:
     high: float = 0.7
     min_pixels: int = 8
     max_shift: int = 8
-    draw_contours: bool = False
+    contours: str = "fill"
 
     @property
     def size(self) -> int:
@@ -231,7 +233,7 @@ class Selection:
             "ramp": [self.low, self.high],
             "min_pixels": self.min_pixels,
             "max_shift_px": self.max_shift,
-            "draw_contours": self.draw_contours,
+            "contours": self.contours,
         }
 
     @classmethod
@@ -249,12 +251,17 @@ class Selection:
                 high=high,
                 min_pixels=int(table.get("min_pixels", 8)),
                 max_shift=int(table.get("max_shift_px", 8)),
-                draw_contours=bool(table.get("draw_contours", False)),
+                contours=str(table.get("contours", "fill")),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise BundleError(
                 f"{where}: manifest style_code.selection is malformed ({exc}); re-export the bundle"
             ) from None
+        if sel.contours not in CONTOURS:
+            raise BundleError(
+                f"{where}: manifest style_code.selection.contours is {sel.contours!r}; this "
+                f"linestyle reads {', '.join(CONTOURS)}; re-export the bundle"
+            )
         if bands != BANDS or offset != int(z_dim) or not (0.0 <= low < high <= 1.0):
             raise BundleError(
                 f"{where}: manifest style_code.selection has bands {list(bands)} at offset {offset}; "
@@ -323,21 +330,29 @@ class Selection:
 
     # -- drawing -------------------------------------------------------------------------------
     def drawn(self, weights) -> np.ndarray:
-        """The weights as drawn: the contours' weight is 0 unless ``draw_contours`` (G draws the
-        contours in the learned look; the NPR contours would double them)."""
+        """The weights as drawn (clipped to [0, 1]; the contours' weight 0 with ``contours="off"``)."""
         w = np.clip(np.asarray(weights, np.float32), 0.0, 1.0)
-        if not self.draw_contours:
+        if self.contours == "off":
             w = w.copy()
             w[..., 0] = 0.0
         return w
 
     def groups(self, weights) -> tuple[str, ...]:
         """The NPR layer groups these weights draw (:func:`groups_for`)."""
-        return groups_for(self.drawn(weights), self.draw_contours)
+        return groups_for(self.drawn(weights), self.contours != "off")
+
+    @property
+    def fill_px(self) -> float:
+        """``contours="fill"``: an NPR contour pixel is drawn only this far from G's ink ≥ 0.5."""
+        return max(1.0, 0.75 * self.tolerance)
 
     def apply(self, drawing: np.ndarray, weights: np.ndarray, bands: np.ndarray) -> np.ndarray:
-        """``max(drawing, max_b w_b · band_b)`` (the contours' band only with ``draw_contours``); one frame ``(H, W)``, ``(13,)``, ``(13, H, W)`` or a
-        batch ``(B, H, W)``, ``(B, 13)``, ``(B, 13, H, W)``."""
+        """``max(drawing, max_b w_b · band_b)``; one frame ``(H, W)``, ``(13,)``, ``(13, H, W)`` or a
+        batch ``(B, H, W)``, ``(B, 13)``, ``(B, 13, H, W)``.
+
+        The contours' band by :attr:`contours`: ``"fill"`` (default) only where G drew no line
+        within :attr:`fill_px` — G's contours keep their learned look and are not doubled, the NPR
+        fills the ones G draws faint or not at all; ``"on"`` everywhere; ``"off"`` never."""
         d = np.asarray(drawing, np.float32)
         w = self.drawn(weights)
         b = np.asarray(bands, np.float32)
@@ -351,7 +366,17 @@ class Selection:
                 f"line-selection bands have shape {b.shape}; expected "
                 f"{(d.shape[0], self.size) + d.shape[1:]}"
             )
-        lines = np.max(w[:, :, None, None] * b, axis=1)
+        lines = np.max(w[:, 1:, None, None] * b[:, 1:], axis=1)
+        if self.contours != "off":
+            contour = w[:, 0, None, None] * b[:, 0]
+            if self.contours == "fill":
+                from scipy import ndimage
+
+                for i in range(len(d)):
+                    if w[i, 0] > 0 and (d[i] >= 0.5).any():
+                        far = ndimage.distance_transform_edt(d[i] < 0.5) > self.fill_px
+                        contour[i] *= far
+            lines = np.maximum(lines, contour)
         out = np.maximum(d, lines)
         return out[0] if single else out
 

@@ -178,7 +178,8 @@ def test_model_codes_carry_the_selection(sel_model, spot):
     out = m.generate(g, zs, maps.data, bands=bands)
     plain_out = plain.generate(g, z[: m.net_z_dim], maps.data)
     sc = np.max(bands[1:5], axis=0)
-    np.testing.assert_allclose(out, np.maximum(plain_out, sc))
+    np.testing.assert_allclose(out, m.selection.apply(plain_out, preset_weights("sc0"), bands))
+    assert (out >= np.maximum(plain_out, sc) - 1e-6).all()  # G's lines and every sc line
     z0 = m.encode_style(drawing, maps, bands=bands)
     assert z0.shape == (m.z_dim,)
     np.testing.assert_allclose(z0[m.net_z_dim :], w)
@@ -248,12 +249,28 @@ def test_only_the_families_a_code_draws_are_extracted(spot):
     np.testing.assert_array_equal(more[1:9], full[1:9])
 
 
-def test_a_contours_only_code_draws_g_alone_without_bands(sel_model, spot):
+def test_a_code_selecting_nothing_draws_g_alone_without_bands(sel_model, spot):
     m = sel_model
     maps = ls.geometry_maps(spot, 3.0, size=m.size)
     g = m.encode_geometry(maps)
-    z = m.full_code(m.presets["default"][: m.net_z_dim], preset_weights("canny0"))
+    z = m.full_code(m.presets["default"][: m.net_z_dim])  # no weight on any band
     assert not m.needs_bands(z)
     np.testing.assert_array_equal(
         m.generate(g, z, maps.data), ls.load_model(TINY).generate(g, z[: m.net_z_dim], maps.data)
     )
+    assert m.needs_bands(m.full_code(z[: m.net_z_dim], preset_weights("canny0")))  # contours
+
+
+def test_contours_fill_where_g_draws_none_and_are_not_doubled():
+    b = _bands()
+    w = np.zeros(13, np.float32)
+    w[0] = 1.0
+    g = np.zeros(b.shape[1:], np.float32)
+    g[8, 8:48] = 1.0  # G drew the left half of the box's top edge itself
+    g[9, 8:48] = 0.3
+    out = Selection(offset=4).apply(g, w, b)
+    np.testing.assert_array_equal(out[7:11, 10:46], g[7:11, 10:46])  # not doubled beside G's line
+    assert (out[8, 52:88] == 1.0).all()  # the NPR draws the half G left out
+    assert (Selection(offset=4, contours="on").apply(g, w, b)[8, 8:88] == 1.0).all()
+    np.testing.assert_array_equal(Selection(offset=4, contours="off").apply(g, w, b), g)
+    assert groups_for(w, contours=True) == ("contours",) and groups_for(w) == ()
