@@ -2,6 +2,7 @@
 Pencil strokes, with the USD export cached (only the keyframe changed).
 
     PYTHONPATH=sdk python3.13 bench/bench_blender.py      (bpy 5.3; or: make bench-blender)
+    PYTHONPATH=sdk python3.13 bench/bench_blender.py --against main~3   (and a baseline, same run)
 
 The scene is the tests' procedural character (armature + mesh, 9.6k vertices, 48 frames at 320x240,
 generated at the SDK's working frame 256x192). Warm-up: export, one keyframe, one full render
@@ -13,6 +14,10 @@ seconds and this process's CPU seconds (all threads), with each thread's CPU sec
 generator thread; the stroke thread: vectorise + appearance restyle). The peer, in the same run: the
 model alone on the same 48 frames (same cache and keyframe; no strokes, no Blender data).
 Targets (issue 27, 2 cores): first frame ≤ 1 s after the embedding, 48 frames with strokes ≤ 8 s.
+
+``--against REF`` runs the same bench on the git revision REF (its sdk/, integrations/ and bench/,
+from ``git archive``) in a second process right after this one, and prints the two side by side
+with the ratios (wall and CPU seconds): the before/after of a change measured in the same run.
 """
 
 from __future__ import annotations
@@ -30,8 +35,17 @@ ROOT = Path(__file__).resolve().parents[1]
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--threads", type=int, default=0, help="ONNX Runtime threads (0: all cores)")
+    ap.add_argument(
+        "--threads",
+        type=int,
+        default=0,
+        help="ONNX Runtime threads (0: the add-on's default; the embedding every core, a render "
+        "the cores beside its stroke work)",
+    )
+    ap.add_argument("--against", metavar="REF", help="also bench git revision REF (same run)")
     args = ap.parse_args(argv)
+    if args.against:
+        return against(args)
     if importlib.util.find_spec("bpy") is None:
         print("bench_blender: skipped, needs the bpy module on Python 3.13 (make bench-blender)")
         return 0
@@ -126,10 +140,11 @@ def main(argv=None) -> int:
         ):
             rows[k].append(v)
         keys = engine.keyframes_from(s)
-        work = engine.working_size(SESSION.seq, SESSION.model, ops._frame_size(scene))
+        model = getattr(SESSION, "render_model", None) or SESSION.model  # the one renders use
+        work = engine.working_size(SESSION.seq, model, ops._frame_size(scene))
         t, c = time.perf_counter(), time.process_time()
         for _ in engine.working_drawings(
-            SESSION.seq, SESSION.model, keys, work, list(SESSION.seq.time_codes)
+            SESSION.seq, model, keys, work, list(SESSION.seq.time_codes)
         ):
             pass
         peers.append(time.perf_counter() - t)
@@ -140,8 +155,9 @@ def main(argv=None) -> int:
 
     print(
         f"scene: {len(body.data.vertices)} vertices, 48 frames at 320x240, working frame "
-        f"{stats['work'][0]}x{stats['work'][1]} (model {SESSION.model.size[0]}), ONNX Runtime "
-        f"threads {SESSION.model.threads}"
+        f"{stats['work'][0]}x{stats['work'][1]} (model {model.size[0]}), ONNX Runtime "
+        f"threads: render {model.threads}, embedding {SESSION.model.threads}; "
+        f"{os.cpu_count()} cores"
     )
     print(
         f"export (Blender USD exporter + override layer, cold): {export_s:.2f} s; "
@@ -177,6 +193,65 @@ def main(argv=None) -> int:
         f"{cores}-core machine the 48 frames need at least max(CPU / cores, busiest thread) = "
         f"{bound:.2f} s."
     )
+    return 0
+
+
+ROWS = (
+    "first frame in Blender after the embedding",
+    "48 frames with Grease Pencil strokes",
+)
+
+
+def _table(text: str) -> dict[str, tuple[float, float]]:
+    """(wall s, CPU s) of the two timed rows of a bench's printout."""
+    out = {}
+    for line in text.splitlines():
+        for row in ROWS:
+            if line.startswith(row):
+                wall, cpu = line[len(row) :].split()[:2]
+                out[row] = (float(wall), float(cpu))
+    return out
+
+
+def against(args) -> int:
+    """This checkout's bench, then REF's in a fresh process, then the two side by side."""
+    import os
+    import subprocess
+    import tarfile
+    import tempfile
+    from io import BytesIO
+
+    def run(root: Path) -> str:
+        cmd = [sys.executable, str(root / "bench" / "bench_blender.py")]
+        cmd += ["--repeats", str(args.repeats), "--threads", str(args.threads)]
+        env = dict(os.environ, PYTHONPATH=str(root / "sdk"))
+        done = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=root)
+        if done.returncode != 0:
+            sys.stderr.write(done.stdout[-3000:] + done.stderr[-3000:])
+            raise SystemExit(f"bench_blender: the bench of {root} failed (exit {done.returncode})")
+        return done.stdout
+
+    archive = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", args.against, "sdk", "integrations", "bench"],
+        capture_output=True,
+    )
+    if archive.returncode != 0:
+        raise SystemExit(f"bench_blender: git archive {args.against}: {archive.stderr.decode()}")
+    with tempfile.TemporaryDirectory(prefix="bench-blender-") as tmp:
+        with tarfile.open(fileobj=BytesIO(archive.stdout)) as tar:
+            tar.extractall(tmp, filter="data")
+        mine = run(ROOT)
+        print(f"== this checkout ({ROOT})\n{mine}")
+        theirs = run(Path(tmp))
+        print(f"== {args.against}\n{theirs}")
+    a, b = _table(mine), _table(theirs)
+    print(
+        f"{'median of ' + str(args.repeats):52s} {'this':>13s} {args.against:>13s} {'ratio':>11s}"
+    )
+    print(f"{'':52s} {'wall':>6s} {'CPU':>6s} {'wall':>6s} {'CPU':>6s} {'wall':>5s} {'CPU':>5s}")
+    for row in ROWS:
+        (wa, ca), (wb, cb) = a[row], b[row]
+        print(f"{row:52s} {wa:6.2f} {ca:6.2f} {wb:6.2f} {cb:6.2f} {wa / wb:5.2f} {ca / cb:5.2f}")
     return 0
 
 

@@ -12,6 +12,7 @@ import importlib
 import importlib.metadata
 import importlib.util
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -467,6 +468,18 @@ def test_render_8_frames_follows_the_mesh(addon, scene, tmp_path):
     stats = addon.ops.last_render_stats
     assert stats["work"] == [256, 192]  # 320x240 at the model's density
     assert stats["worker_frames"] > 0 and stats["worker_cpu_s"] > 0  # the second process drew
+    # The generator shares the cores with the stroke thread and the worker process (ONNX Runtime
+    # gets the cores beside them, at least one: no oversubscription); the embedding, which runs
+    # alone, keeps every core.
+    cores = os.cpu_count() or 1
+    assert stats["threads"] == addon.shot.render_threads(2) == max(1, cores - 2)
+    assert addon.shot.SESSION.model.threads == cores
+    assert [addon.shot.render_threads(b, c) for b, c in ((1, 1), (2, 2), (1, 2), (2, 16))] == [
+        1,
+        1,
+        1,
+        14,
+    ]
     for t in FRAMES_8:
         assert (Path(s.output_dir) / f"frame.{t:04d}.svg").is_file()
     ious = _follows_the_mesh(addon, scene, tmp_path, FRAMES_8)
@@ -555,6 +568,10 @@ def test_keyframe_style_is_used(addon, scene, tmp_path):
         renders[name] = {t: _frame(out, t) for t in FRAMES_8}
         assert addon.ops.last_render_stats["appearance"]  # redrawn in the learned appearance
     seq = session.seq
+    # The motion vectors the restyle tracked with are cached filled (no NaN left to fill again).
+    work = tuple(addon.ops.last_render_stats["work"])
+    fields = [v for k, v in seq.cache[("linestyle_blender.motion", work)].items() if k != "source"]
+    assert len(fields) >= 4 and all(np.isfinite(f).all() for f in fields)
     wins = {name: 0 for name in styles}
     table = []
     image = addon.ops._image_size(scene)

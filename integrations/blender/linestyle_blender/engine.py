@@ -124,8 +124,11 @@ def npr_strokes(seq, t: float, size, families, level: int):
 
 
 def motion(seq, size, t0: float, t1: float):
-    """Motion vectors from frame ``t0`` to ``t1`` at ``size``, cached on the sequence: they depend
-    on the geometry only, so re-rendering after a keyframe change reuses them."""
+    """Motion vectors from frame ``t0`` to ``t1`` at ``size``, filled (every pixel moves with its
+    nearest surface pixel, :func:`linestyle.metrics.fill_motion`, what the stroke work does with
+    them first) and cached on the sequence: they depend on the geometry only, so re-rendering
+    after a keyframe change reuses them, filling included (a distance transform per frame)."""
+    from linestyle.metrics import fill_motion
     from linestyle.strokes.pipeline import SequenceMotion
 
     key = ("linestyle_blender.motion", tuple(size))
@@ -133,7 +136,7 @@ def motion(seq, size, t0: float, t1: float):
     if store is None:
         store = seq.cache[key] = {"source": SequenceMotion(seq, tuple(size), RENDERER)}
     if (t0, t1) not in store:
-        store[(t0, t1)] = store["source"](t0, t1)
+        store[(t0, t1)] = fill_motion(np.asarray(store["source"](t0, t1), dtype=np.float32))
     return store[(t0, t1)]
 
 
@@ -290,6 +293,7 @@ def render_frames(
         "strokes_cpu_s": 0.0,
         "worker_cpu_s": 0.0,
         "appearance": bool(apps),
+        "threads": int(getattr(model, "threads", 0) or 0),
     }
     styler_size = None
     styler = None

@@ -70,10 +70,15 @@ def _image_size(scene) -> tuple[int, int]:
     return (max(16, round(r.resolution_x * pct)), max(16, round(r.resolution_y * pct)))
 
 
-def _shot_and_model(scene):
+def _shot_and_model(scene, render: bool = False, worker=None):
+    """The shot and the model; for ``render`` the model with the rendering thread count (the
+    cores beside the stroke thread and the ``worker`` process, :meth:`Session.render_model_for`)."""
     p = prefs.get()
     sdk()
     seq = SESSION.shot_for(scene)
+    if render:
+        beside = 1 + (worker is not None)
+        return seq, SESSION.render_model_for(p.model_path, p.threads, beside)
     model = SESSION.model_for(p.model_path, p.threads)
     return seq, model
 
@@ -418,7 +423,8 @@ class LINESTYLE_OT_render(_Base, bpy.types.Operator):
         s = _settings(context)
         if jobs.is_running():
             raise HostError("linestyle is busy; wait for it or press Cancel")
-        seq, model = _shot_and_model(scene)
+        worker = workers.get() if prefs.get().stroke_worker else None
+        seq, model = _shot_and_model(scene, render=True, worker=worker)
         keys = engine.keyframes_from(s)
         if len(keys):
             keys.check_z_dim(model.z_dim, "the keyframes (embedded with another model)")
@@ -450,7 +456,6 @@ class LINESTYLE_OT_render(_Base, bpy.types.Operator):
             image_size=_image_size(scene),
         )
         started = time.perf_counter()
-        worker = workers.get() if prefs.get().stroke_worker else None
 
         def work(job):
             job.stats = engine.render_frames(

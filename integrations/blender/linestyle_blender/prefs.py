@@ -24,7 +24,8 @@ class LINESTYLE_AddonPreferences(bpy.types.AddonPreferences):
     )
     threads: bpy.props.IntProperty(
         name="Threads",
-        description="ONNX Runtime threads (0: all cores)",
+        description="ONNX Runtime threads (0: automatic; the embedding uses every core, a "
+        "render the cores beside its stroke work)",
         default=0,
         min=0,
         max=256,

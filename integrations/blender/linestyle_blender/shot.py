@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import os
 import shutil
 import tempfile
 import time
@@ -306,6 +307,13 @@ def export_scene(scene, folder: Path) -> tuple[Path, str | None, float]:
     return shot, camera, time.perf_counter() - t0
 
 
+def render_threads(beside: int = 1, cores: int | None = None) -> int:
+    """ONNX Runtime threads for rendering: the cores left beside ``beside`` busy stroke streams
+    (at least one)."""
+    cores = int(cores or os.cpu_count() or 1)
+    return max(1, cores - int(beside))
+
+
 @dataclass
 class Session:
     """What stays loaded between operators: the export, the opened Sequence, the model."""
@@ -317,6 +325,7 @@ class Session:
     seq: object = None
     model: object = None
     model_key: tuple | None = None
+    render_model: object = None
     exports: int = 0
     export_seconds: float = 0.0
     timings: dict = field(default_factory=dict)
@@ -357,6 +366,25 @@ class Session:
             )
             self.model_key = key
         return self.model
+
+    def render_model_for(self, path: str, threads: int, beside: int = 1):
+        """The model renders run with: the bundle of :meth:`model_for`, with ONNX Runtime threads
+        = ``threads``, or for 0 (automatic) the cores left beside ``beside`` streams of stroke
+        work (the stroke thread, the stroke worker process), at least one. The generator then
+        shares the cores with the stroke work instead of oversubscribing them (on 2 cores: one
+        ORT thread beside the strokes, where 2 ran on top of them before); the embedding keeps
+        every core (:meth:`model_for`: it runs alone, for a fixed time)."""
+        base = self.model_for(path, threads)
+        n = int(threads) if threads else max(1, render_threads(beside))
+        if n == base.threads:
+            return base
+        if (
+            self.render_model is None
+            or self.render_model.bundle is not base.bundle
+            or self.render_model.threads != n
+        ):
+            self.render_model = type(base)(base.bundle, threads=n, spin=base.spin)
+        return self.render_model
 
     def close(self) -> None:
         if self.folder is not None:

@@ -137,6 +137,14 @@ class Stroke:
         return Stroke(**values)
 
 
+def same_point(p, q) -> bool:
+    """``np.allclose(p, q)`` for two finite 2-D points (default tolerances), without its cost: the
+    closed-stroke test of every stroke of every frame."""
+    x0, y0 = float(p[0]), float(p[1])
+    x1, y1 = float(q[0]), float(q[1])
+    return abs(x0 - x1) <= 1e-08 + 1e-05 * abs(x1) and abs(y0 - y1) <= 1e-08 + 1e-05 * abs(y1)
+
+
 def as_strokes(strokes: Stroke | Sequence[Stroke], what: str = "input") -> list[Stroke]:
     """Check that ``strokes`` is a non-empty sequence of :class:`Stroke` (or one stroke)."""
     if isinstance(strokes, Stroke):

@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .bspline import Stroke
+from .bspline import Stroke, same_point
 
 __all__ = [
     "Match",
@@ -294,7 +294,7 @@ def _reorient(stroke: Stroke, reverse: bool, start_arc: float | None) -> Stroke:
         pts, thick = pts[::-1], thick[::-1]
         if start_arc is not None:
             start_arc = 1.0 - start_arc
-    closed = len(pts) > 3 and np.allclose(pts[0], pts[-1])
+    closed = len(pts) > 3 and same_point(pts[0], pts[-1])
     if closed and start_arc is not None:
         seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
         arc = np.concatenate([[0.0], np.cumsum(seg)])

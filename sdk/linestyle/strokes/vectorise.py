@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import DrawingError
-from .bspline import Stroke
+from .bspline import Stroke, same_point
 
 __all__ = ["SkeletonGraph", "skeleton_graph", "thin", "vectorise"]
 
@@ -350,6 +350,53 @@ def _tangent(points: np.ndarray, near: float, far: float) -> np.ndarray:
     return d / length if length > 1e-9 else np.zeros(2)
 
 
+def _interp_rows(x: np.ndarray, xp: np.ndarray, fp: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """``np.interp(x[m], xp[m, :n[m]], fp[m, :n[m]])`` for every row m at once, with the same
+    arithmetic as ``np.interp`` (the same bits); ``xp[m]`` non-decreasing, padded after ``n[m]``
+    with anything, and ``0 <= x[m] <= xp[m, n[m] - 1]`` (no extrapolation here)."""
+    rows = np.arange(len(x))
+    col = np.arange(xp.shape[1])[None, :]
+    j = ((xp <= x[:, None]) & (col < n[:, None])).sum(axis=1) - 1  # xp[j] <= x < xp[j + 1]
+    last = j >= n - 1
+    j1 = np.minimum(j + 1, xp.shape[1] - 1)
+    x0, x1, y0, y1 = xp[rows, j], xp[rows, j1], fp[rows, j], fp[rows, j1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slope = (y1 - y0) / (x1 - x0)
+        out = slope * (x - x0) + y0
+        bad = np.isnan(out)
+        if bad.any():  # np.interp then tries the other end, then a flat segment's value
+            out = np.where(bad, slope * (x - x1) + y1, out)
+            out = np.where(np.isnan(out) & (y0 == y1), y0, out)
+    return np.where(last | (x0 == x), y0, out)
+
+
+def _tangents(polylines: list[np.ndarray], near: float, far: float) -> np.ndarray:
+    """:func:`_tangent` of every polyline at once, (m, 2) (the same bits as one call each)."""
+    m = len(polylines)
+    if m == 0:
+        return np.zeros((0, 2))
+    n = np.array([len(p) for p in polylines])
+    width = int(n.max())
+    pts = np.empty((m, width, 2))
+    for i, p in enumerate(polylines):
+        pts[i, : n[i]] = p
+        pts[i, n[i] :] = p[-1]
+    seg = np.linalg.norm(np.diff(pts, axis=1), axis=2)
+    s = np.concatenate([np.zeros((m, 1)), np.cumsum(seg, axis=1)], axis=1)
+    total = s[np.arange(m), n - 1]
+    f = np.minimum(far, total)
+    a = np.minimum(near, 0.5 * f)
+    p0 = np.column_stack([_interp_rows(a, s, pts[:, :, c], n) for c in range(2)])
+    p1 = np.column_stack([_interp_rows(f, s, pts[:, :, c], n) for c in range(2)])
+    d = p1 - p0
+    # np.linalg.norm of one vector is sqrt(v.dot(v)) (BLAS: not the bits of a row-wise norm).
+    length = np.sqrt(np.array([v.dot(v) for v in d]))
+    ok = (length > 1e-9) & (total > 1e-9)
+    out = np.zeros((m, 2))
+    out[ok] = d[ok] / length[ok, None]
+    return out
+
+
 def _centres(pixels: np.ndarray) -> np.ndarray:
     """(row, col) → (x, y) pixel-centre coordinates."""
     return np.column_stack([pixels[:, 1] + 0.5, pixels[:, 0] + 0.5]).astype(np.float64)
@@ -559,14 +606,20 @@ def vectorise(
             j = ends[k, side]
             if j >= 0:
                 by_junction.setdefault(int(j), []).append((int(k), side))
-    for j, members in by_junction.items():
-        if len(members) < 2:
-            continue
-        dirs = []
-        for k, side in members:
-            pts = branches[k] if side == 0 else branches[k][::-1]
-            dirs.append(_tangent(np.vstack([jxy[j], pts]), *tangent_span))
-        dirs = np.array(dirs)
+    paired = [(j, members) for j, members in by_junction.items() if len(members) >= 2]
+    # Every branch's tangent leaving its junction, in one batch. Only a branch's first pixels
+    # are read: consecutive pixels are ≥ 1 px apart, so ``reach`` of them span more than the
+    # tangent's far end (the arc is cut at its length when shorter, the same either way).
+    reach = int(np.ceil(tangent_span[1])) + 2
+    legs = [
+        np.vstack([jxy[j], branches[k][:reach] if side == 0 else branches[k][::-1][:reach]])
+        for j, members in paired
+        for k, side in members
+    ]
+    all_dirs = _tangents(legs, *tangent_span)
+    first_leg = np.cumsum([0] + [len(members) for _, members in paired])
+    for (j, members), d0 in zip(paired, first_leg[:-1]):
+        dirs = all_dirs[d0 : d0 + len(members)]
         straight = -(dirs @ dirs.T)  # 1 = straight through the junction
         iu, ju = np.triu_indices(len(members), 1)
         score = straight[iu, ju]
@@ -647,7 +700,7 @@ def vectorise(
         pts = np.vstack(pts_parts)
         rad = np.concatenate(rad_parts)
         is_closed = through_loop or (len(seq) == 1 and closed[seq[0][0]])
-        if is_closed and len(pts) > 1 and np.allclose(pts[0], pts[-1]):
+        if is_closed and len(pts) > 1 and same_point(pts[0], pts[-1]):
             pts, rad = pts[:-1], rad[:-1]
         chains.append((np.column_stack([pts, rad]), bool(is_closed)))
     # Smoothing of positions and widths, all strokes in one filter call (_smooth_all).

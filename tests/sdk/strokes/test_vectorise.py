@@ -157,3 +157,33 @@ def test_empty_drawing_is_a_one_line_error():
     assert "\n" not in str(err.value)
     with pytest.raises(DrawingError, match=r"\(H, W\)"):
         vectorise(np.zeros((3, 32, 32), np.float32))
+
+
+# --- the batched hot paths give the same bits as the one-at-a-time code they replace ----------
+def test_batched_tangents_equal_one_call_each():
+    from linestyle.strokes.vectorise import _tangent, _tangents
+
+    rng = np.random.default_rng(3)
+    polylines = []
+    for i in range(400):
+        n = int(rng.integers(1, 30))
+        p = np.cumsum(rng.choice([-1.0, 0.0, 1.0], size=(n, 2)), axis=0) + rng.uniform(0, 50, 2)
+        if i % 5 == 0:  # a junction centre off the pixel grid, or on the first pixel
+            p = np.vstack([p[:1] + rng.uniform(-1, 1, 2) * (i % 2), p])
+        polylines.append(p)
+    got = _tangents(polylines, 2.0, 8.0)
+    want = np.array([_tangent(p, 2.0, 8.0) for p in polylines])
+    np.testing.assert_array_equal(got, want)
+    assert np.allclose(np.linalg.norm(got[np.abs(got).sum(1) > 0], axis=1), 1.0)
+
+
+def test_same_point_is_allclose_for_points():
+    from linestyle.strokes.bspline import same_point
+
+    rng = np.random.default_rng(1)
+    p = rng.uniform(-500, 500, (2000, 2))
+    q = p + rng.normal(0, 1, (2000, 2)) * 10.0 ** rng.integers(-12, 1, (2000, 1))
+    q[::7] = p[::7]
+    got = [same_point(a, b) for a, b in zip(p, q)]
+    want = [bool(np.allclose(a, b)) for a, b in zip(p, q)]
+    assert got == want and any(got) and not all(got)
