@@ -245,6 +245,23 @@ def test_choose_frames_takes_the_longest_unseen_run():
 # ---- figures --------------------------------------------------------------------------------------
 
 
+def test_training_times_reads_a_rebuilt_checkpoints_provenance():
+    from linestyle_training.eval.heldout import training_times
+
+    class Data:  # the evaluation dataset
+        frames = [(name, float(t)) for name in ("spot_turntable", "fox") for t in range(4)]
+
+    shots = {"teapot_turntable": "/elsewhere/teapot.usdc", "fox": "/elsewhere/fox.usdc"}
+    run = {"data": ["/not/here"], "shots": shots}
+    rebuilt = {"command": "checkpoint-from-bundle", "bundle_provenance": run}
+    # the run named its shots and Spot is not one of them: no frame of it was seen
+    assert training_times(run, Data(), "spot_turntable") == []
+    assert training_times(rebuilt, Data(), "spot_turntable") == []
+    # a shot the run trained on whose dataset is unreadable: every frame counts as seen
+    assert training_times(rebuilt, Data(), "fox") == [0.0, 1.0, 2.0, 3.0]
+    assert training_times({}, Data(), "spot_turntable") == [0.0, 1.0, 2.0, 3.0]
+
+
 def test_figures_write_pngs(tmp_path):
     from PIL import Image
 
@@ -448,3 +465,151 @@ def test_normalised_stroke_rewards_switching_strokes_over_cross_fades(cfg, vgg):
     blank = M.interpolation_metrics(torch.zeros(5, 1, 64, 64), cfg, vgg)
     assert blank["stroke_normalised"] == pytest.approx(2.0)
     assert M.normalised_stroke(0.1, 0.0) == math.inf
+
+
+# ---- line selection (issue 22) ----------------------------------------------------------------
+
+
+def _selection_frames(root, times):
+    from linestyle.dataset import open as open_dataset
+    from linestyle_training.eval.heldout import EvalShot
+    from linestyle_training.eval.report import _Bands, _t
+
+    shot = EvalShot(open_dataset([root / "data"]), "spot_turntable", stage=str(SPOT))
+    maps_t = {t: _t(shot.frame(t).maps) for t in times}
+    return shot, _Bands(shot, True), maps_t
+
+
+def test_line_selection_carries_suggestive_contours_to_each_frames_own_lines(tiny_runs):
+    from linestyle.selection import BANDS, Selection, bands_from_layers, preset_weights
+    from linestyle_training.eval.report import _Geometry, _t, draw_across, load_model
+    from scipy import ndimage
+
+    m = load_model(tiny_runs / "run", "ours").with_selection()
+    assert isinstance(m.selection, Selection) and m.selection.offset == m.config.z_dim
+    assert m.selection.tolerance == 1.0  # 2 px at 256², at least 1 px
+    times = [5.0, 15.0, 25.0]  # far apart: the turntable has turned, the lines have moved
+    shot, bands, maps_t = _selection_frames(tiny_runs, times)
+    np.testing.assert_array_equal(bands(15.0), bands_from_layers(shot.frame(15.0).layers))
+    # keyframes of contours + every suggestive contour (level 0) at the first and last frame
+    keys = {t: shot.frame(t).drawing("sc0") for t in (5.0, 25.0)}
+    res = {t: embed(m, _t(keys[t]), maps_t[t], steps=2, bands=bands(t)) for t in keys}
+    for t, r in res.items():
+        assert r.code.shape == (1, m.config.z_dim + len(BANDS))
+        np.testing.assert_array_equal(r.weights, m.selection.fit(keys[t], bands(t)))
+        np.testing.assert_array_equal(m.selection_weights(r.code)[0], r.weights)
+    # The coverage fit itself is tested in tests/sdk/test_selection.py (at 64² a few pixels per
+    # band make it unreliable); here the keyframes' codes select what their style has.
+    w = preset_weights("sc0")
+    c_a, c_b = (m.full_code(m.generator_code(res[t].code), w) for t in (5.0, 25.0))
+    sc = [BANDS.index(f"sc{lev}") for lev in range(4)]
+
+    drawn = draw_across(m, c_a, c_b, times, maps_t, _Geometry(), bands)
+    own = {t: (bands(t)[sc] >= 0.5).any(axis=0) for t in times}
+    for t, d in zip(times, drawn):
+        assert own[t].sum() >= 10
+        assert (d[own[t]] >= 0.5).all(), f"frame {t:g} lacks its own suggestive contours"
+    # frame 15 draws its own lines, not a keyframe's: the ones no keyframe has nearby
+    only = own[15.0] & ~ndimage.binary_dilation(own[5.0] | own[25.0], iterations=1)
+    assert only.sum() >= 5 and (drawn[1][only] >= 0.5).all()
+    # it is the selection that draws them: the generator alone (same code) mostly does not
+    g15 = m.render(m.geometry(maps_t[15.0]), 0.5 * (c_a + c_b), maps_t[15.0])
+    assert (g15[0, 0].numpy()[own[15.0]] < 0.5).mean() > 0.5
+    # the weights interpolate with z: half-way from "sc0" to "contours only" draws the
+    # suggestive contours at half strength
+    c_off = m.full_code(m.generator_code(c_b), preset_weights("default"))
+    half = draw_across(m, c_a, c_off, times, maps_t, _Geometry(), bands)[1]
+    w_half = 0.5 * (w + preset_weights("default"))
+    assert w_half[sc[0]] == 0.5
+    expected = m.selection.apply(g15[0, 0].numpy(), w_half, bands(15.0))
+    np.testing.assert_allclose(half, expected, atol=1e-6)
+    assert (half[only] < 0.5).any()  # faded: no longer drawn at full strength
+    shot.close()
+
+
+def test_line_selection_needs_bands_and_off_changes_nothing(tiny_runs):
+    from linestyle.errors import ConfigError
+    from linestyle_training.eval.report import EvalOptions, _t, load_model
+
+    assert EvalOptions().line_selection is False
+    plain = load_model(tiny_runs / "run", "ours")
+    assert plain.selection is None
+    sel = plain.with_selection()
+    assert plain.selection is None and sel.nets is plain.nets  # the same networks
+    shot, bands, maps_t = _selection_frames(tiny_runs, [5.0])
+    maps = maps_t[5.0]
+    target = _t(shot.frame(5.0).drawing("sc1-rv1-ar1"))
+    g = plain.geometry(maps)
+    # off: bands are ignored, every result is the model's as before
+    a = embed(plain, target, maps, g, steps=2)
+    b = embed(plain, target, maps, g, steps=2, bands=bands(5.0))
+    assert a.weights is None and torch.equal(a.code, b.code) and a.losses == b.losses
+    assert torch.equal(plain.draw(g, a.code, maps), plain.draw(g, a.code, maps, bands(5.0)))
+    assert torch.equal(plain.project(target, maps), plain.project(target, maps, bands(5.0)))
+    # on: the drawing is max(G, w · bands); zero weights draw G alone; no bands is an error
+    code = sel.project(target, maps, bands(5.0))
+    assert code.shape == (1, plain.config.z_dim + 13)
+    w = sel.selection_weights(code)[0]
+    drawn = sel.draw(g, code, maps, bands(5.0))[0, 0].numpy()
+    gen = sel.render(g, code, maps)[0, 0].numpy()
+    ref = sel.selection.apply(gen, w, bands(5.0))
+    np.testing.assert_allclose(drawn, ref, atol=1e-6)
+    assert (drawn > gen + 0.1).any()  # selected lines added
+    blank_w = torch.cat([code[:, : plain.config.z_dim], torch.zeros(1, 13)], dim=1)
+    np.testing.assert_allclose(sel.draw(g, blank_w, maps, bands(5.0))[0, 0].numpy(), gen)
+    with pytest.raises(ConfigError, match="needs the frame's NPR bands"):
+        sel.draw(g, code, maps)
+    with pytest.raises(ConfigError, match="needs the frame's NPR bands"):
+        embed(sel, target, maps, g, steps=1)
+    # the projection's z is StyleNet of what the selected bands do not draw
+    _, residual = sel.fit_selection(target, bands(5.0))
+    z = plain.nets.stylenet(residual, maps)
+    assert torch.allclose(code[:, : plain.config.z_dim], z)
+    with pytest.raises(ConfigError, match="not a vanilla W-space baseline"):
+        _model(TINY_VANILLA).with_selection()
+    shot.close()
+
+
+def test_eval_with_line_selection_end_to_end(tiny_runs):
+    from linestyle.selection import BANDS
+    from linestyle_training.cli import main
+
+    root = tiny_runs
+    out = root / "report_selection"
+    r = CliRunner().invoke(
+        main,
+        [
+            "-q",
+            "eval",
+            str(root / "run"),
+            str(root / "data"),
+            "-o",
+            str(out),
+            "--baseline",
+            str(root / "vanilla" / "checkpoints" / "best.pt"),
+            "--quick",
+            "--steps",
+            "2",
+            "--max-frames",
+            "3",
+            "--line-selection",
+        ],
+    )
+    assert r.exit_code == 0, r.output
+    results = json.loads((out / "results.json").read_text())
+    assert results["options"]["line_selection"] is True
+    assert results["models"]["ours"]["line_selection"]["bands"][1] == "sc0"
+    assert results["models"]["baseline"]["line_selection"] is None  # vanilla: as it is
+    for kind in ("npr", "edited", "freehand"):
+        e = results["embedding"]["ours"][kind][0]
+        assert len(e["selection"]["weights"]) == 13
+        sel = e["selection"]
+        assert sel["selected"] == [b for b, v in zip(BANDS, sel["weights"]) if v >= 0.5]
+        assert set(e["pyramid_without_selection"]) == {"l1", "percep", "l1+percep"}
+        assert "selection" not in results["embedding"]["baseline"][kind][0]
+    npr = results["embedding"]["ours"]["npr"][0]["selection"]
+    assert npr["style"] == results["specs"][0]
+    text = (out / "report.md").read_text()
+    assert "**Line selection** (`--line-selection`" in text
+    assert "Line selection of the test drawings (ours)" in text
+    assert "| ours |" in text and "| baseline |" in text

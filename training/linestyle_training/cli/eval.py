@@ -83,6 +83,13 @@ from linestyle.cli import output_option
 )
 @click.option("--quick", is_flag=True, help="Fewer frames, iterations and samples (smoke test).")
 @click.option(
+    "--line-selection",
+    is_flag=True,
+    help="Issue 22: give RUN (and --finetuned) the runtime's line selection — codes [z | w], w "
+    "fitted on the keyframe's NPR bands, every frame drawn max(G, w·bands of that frame). The "
+    "vanilla --baseline is evaluated as it is. Default off (earlier reports reproduce).",
+)
+@click.option(
     "--style-accuracy",
     is_flag=True,
     help="Issue-22 style accuracy of the bundle RUN: five NPR line-selection styles embedded at t0 "
@@ -128,6 +135,7 @@ def eval_command(
     threads,
     ablate_all,
     quick,
+    line_selection,
     style_accuracy,
     deltas,
     t0s,
@@ -174,6 +182,7 @@ def eval_command(
             seed,
             ablate_all,
             quick,
+            line_selection,
         )
     finally:
         torch.set_num_threads(previous)
@@ -196,6 +205,7 @@ def _run(
     seed,
     ablate_all,
     quick,
+    line_selection=False,
 ):
     from linestyle.cli import quiet
 
@@ -217,6 +227,8 @@ def _run(
         renderer=renderer,
         vgg_weights=str(vgg_weights) if vgg_weights else None,
         quick=quick,
+        ablate_all=ablate_all,
+        line_selection=line_selection,
     )
     say = (lambda msg: None) if quiet() else (lambda msg: click.echo(msg, err=True))
     evaluate(models, list(data), out, options, progress=say)

@@ -271,8 +271,16 @@ class EvalShot:
 
 def training_times(provenance: dict, data, shot: str) -> list[float]:
     """Time codes of ``shot`` the run was trained on: from the datasets named in its provenance
-    when they are readable, else every frame of ``data`` (the evaluation dataset)."""
-    folders = provenance.get("data") if isinstance(provenance, dict) else None
+    when they are readable; else none when the provenance names the run's shots and ``shot`` is
+    not one of them; else every frame of ``data`` (the evaluation dataset).
+
+    A checkpoint rebuilt from a bundle (``linestyle-train`` ``checkpoint-from-bundle``) keeps the
+    training run's provenance under ``bundle_provenance``; that is read then."""
+    provenance = provenance if isinstance(provenance, dict) else {}
+    inner = provenance.get("bundle_provenance")
+    if "data" not in provenance and "shots" not in provenance and isinstance(inner, dict):
+        provenance = inner
+    folders = provenance.get("data")
     times: set[float] = set()
     found = False
     if isinstance(folders, (list, tuple)):
@@ -284,6 +292,9 @@ def training_times(provenance: dict, data, shot: str) -> list[float]:
             found = True
             times.update(float(e["time"]) for e in manifest.get("frames", []) if e["shot"] == shot)
     if not found:
+        shots = provenance.get("shots")
+        if isinstance(shots, dict) and shots and shot not in shots:
+            return []  # the run's own record of its shots: this one was held out
         times = {t for s, t in data.frames if s == shot}
     return sorted(times)
 

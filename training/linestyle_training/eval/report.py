@@ -12,6 +12,11 @@ Sections (supplementary §4-§5 and Table 1 of the first paper, plus what the is
 5. Generalisation: a constant style over held-out frames vs over training frames; with
    ``finetuned`` (a model of another shot fine-tuned here), before vs after.
 6. Baseline: every table has one column per model (ours, ``baseline``, ``finetuned``).
+
+With ``EvalOptions.line_selection`` (issue 22) the geometry models (``ours``, ``finetuned``; not the
+vanilla baseline, which has no geometry to draw NPR lines from) get the runtime's line selection
+(:meth:`StyleModel.with_selection`): every projection, embedding and drawing of a code in every
+section goes through it, with the bands of the frame being drawn (:class:`_Bands`).
 """
 
 from __future__ import annotations
@@ -68,6 +73,9 @@ class EvalOptions:
     vgg_weights: str | None = None
     quick: bool = False
     ablate_all: bool = False  # the no-pyramid ablation on every drawing (default: one per kind)
+    # issue 22: codes [z | w] with the runtime's line selection for the geometry models (off:
+    # the reports made before it are reproduced exactly)
+    line_selection: bool = False
 
     def resolved(self) -> EvalOptions:
         """``quick``: fewer frames, iterations, triplets and samples (a smoke test in ~1 minute)."""
@@ -117,6 +125,39 @@ def _t(x: np.ndarray) -> torch.Tensor:
 
 def _np(x: torch.Tensor) -> np.ndarray:
     return x.detach()[0, 0].float().numpy()
+
+
+class _Bands:
+    """The (13, H, W) line-selection bands of a frame of the shot (cached), from the same NPR
+    layers its drawings are composed of; ``None`` for every frame when no model has line
+    selection (so the models without it are called exactly as before)."""
+
+    def __init__(self, shot: EvalShot, active: bool):
+        self.shot = shot
+        self.active = active
+        self._b: dict = {}
+
+    def __call__(self, t: float) -> np.ndarray | None:
+        if not self.active:
+            return None
+        from linestyle.selection import bands_from_layers
+
+        t = float(t)
+        if t not in self._b:
+            self._b[t] = bands_from_layers(self.shot.frame(t).layers)
+        return self._b[t]
+
+
+def draw_across(m: StyleModel, c_src, c_tgt, times, maps_t: dict, geo, bands) -> list[np.ndarray]:
+    """Codes interpolated linearly from ``c_src`` (first frame) to ``c_tgt`` (last frame), each
+    frame drawn from its own geometry — and, with line selection, its own bands (the weights
+    interpolate with z)."""
+    drawn = []
+    for k, t in enumerate(times):
+        w = k / (len(times) - 1)
+        code = (1 - w) * c_src + w * c_tgt
+        drawn.append(_np(m.draw(geo(m, t, maps_t[t]), code, maps_t[t], bands(t))))
+    return drawn
 
 
 class _Geometry:
@@ -181,6 +222,13 @@ def evaluate(
     out.mkdir(parents=True, exist_ok=True)
     if "ours" not in models:
         raise ConfigError("evaluate needs the model under the role 'ours'")
+    if opts.line_selection:
+        # the geometry models get the runtime's line selection; the vanilla baseline (no
+        # geometry, W space) is evaluated as it is
+        models = {
+            r: (m.with_selection() if m.uses_geometry and m.space == "z" else m)
+            for r, m in models.items()
+        }
     roles = list(models)
     ours = models["ours"]
     cfg = ours.config  # perceptual units of every metric: ours' VGG taps and resolution
@@ -221,6 +269,7 @@ def evaluate(
         )
     rng = np.random.default_rng(opts.seed)
     geo = _Geometry()
+    bands = _Bands(shot, any(m.selection is not None for m in models.values()))
     frames = {}
     for t in times:
         frames[t] = shot.frame(t)
@@ -267,6 +316,7 @@ def evaluate(
                 "step": m.step,
                 "space": m.space,
                 "geometry": m.uses_geometry,
+                "line_selection": None if m.selection is None else m.selection.as_manifest(),
             }
             for r, m in models.items()
         },
@@ -280,21 +330,26 @@ def evaluate(
     curves: dict = {}
     for role, m in models.items():
         g = geo(m, ta, maps_t[ta])
+        b_a = bands(ta)
         rows, caps = [], []
         for kind in KINDS:
             for i, target in enumerate(tests[kind]):
                 tgt = _t(target)
-                z0 = m.project(tgt, maps_t[ta])
-                p0 = m.draw(g, z0, maps_t[ta])
-                pyr = embed(m, tgt, maps_t[ta], g, pyramid=True, steps=opts.steps, start=z0)
-                p2 = m.draw(g, pyr.code, maps_t[ta])
+                z0 = m.project(tgt, maps_t[ta], b_a)
+                p0 = m.draw(g, z0, maps_t[ta], b_a)
+                pyr = embed(
+                    m, tgt, maps_t[ta], g, pyramid=True, steps=opts.steps, start=z0, bands=b_a
+                )
+                p2 = m.draw(g, pyr.code, maps_t[ta], b_a)
                 # the no-pyramid ablation on the first drawing of each kind (cost)
                 plain = (
-                    embed(m, tgt, maps_t[ta], g, pyramid=False, steps=opts.steps, start=z0)
+                    embed(
+                        m, tgt, maps_t[ta], g, pyramid=False, steps=opts.steps, start=z0, bands=b_a
+                    )
                     if i == 0 or opts.ablate_all
                     else None
                 )
-                p1 = m.draw(g, plain.code, maps_t[ta]) if plain is not None else None
+                p1 = m.draw(g, plain.code, maps_t[ta], b_a) if plain is not None else None
                 entry = {
                     "projection": M.reconstruction_errors(p0, tgt, cfg, vgg),
                     "no_pyramid": M.reconstruction_errors(p1, tgt, cfg, vgg) if plain else None,
@@ -310,6 +365,13 @@ def evaluate(
                         "no_pyramid": plain.evaluations if plain else None,
                     },
                 }
+                if m.selection is not None:
+                    truth = specs[i] if kind == "npr" else labels[i]
+                    entry["selection"] = _selection_entry(pyr.weights, truth, b_a)
+                    # G alone from the same code: what the selected bands add
+                    entry["pyramid_without_selection"] = M.reconstruction_errors(
+                        m.render(g, pyr.code, maps_t[ta]).detach(), tgt, cfg, vgg
+                    )
                 emb[role].setdefault(kind, []).append(entry)
                 codes[role][(kind, i)] = pyr.code
                 if role == "ours":
@@ -364,11 +426,13 @@ def evaluate(
         for a, b, c, x, y in triplets:
             ia = _t(frames[a].drawing(x))
             ga = geo(m, a, maps_t[a])
-            za = m.project(ia, maps_t[a])
-            zb = m.project(_t(frames[b].drawing(x)), maps_t[b])
-            zc = m.project(_t(frames[c].drawing(x)), maps_t[c])
-            zy = m.project(_t(frames[a].drawing(y)), maps_t[a])
-            pa, pb, pc, py = (m.draw(ga, z, maps_t[a]) for z in (za, zb, zc, zy))
+            za = m.project(ia, maps_t[a], bands(a))
+            zb = m.project(_t(frames[b].drawing(x)), maps_t[b], bands(b))
+            zc = m.project(_t(frames[c].drawing(x)), maps_t[c], bands(c))
+            zy = m.project(_t(frames[a].drawing(y)), maps_t[a], bands(a))
+            # every code redraws frame a: with line selection, with frame a's bands
+            pa, pb, pc, py = (m.draw(ga, z, maps_t[a], bands(a)) for z in (za, zb, zc, zy))
+            gz = m.generator_code  # code distances of the generator's part (as without selection)
             dis[role].append(
                 {
                     "frames": [a, b, c],
@@ -378,10 +442,14 @@ def evaluate(
                     "from_b": M.reconstruction_errors(pb, ia, cfg, vgg),
                     "from_c": M.reconstruction_errors(pc, ia, cfg, vgg),
                     "other_style": M.reconstruction_errors(py, ia, cfg, vgg),
-                    "code_distance_bc": float((zb - zc).square().mean()),
-                    "code_distance_ay": float((za - zy).square().mean()),
+                    "code_distance_bc": float((gz(zb) - gz(zc)).square().mean()),
+                    "code_distance_ay": float((gz(za) - gz(zy)).square().mean()),
                 }
             )
+            if m.selection is not None:
+                wa, wb, wc, wy = (m.selection_weights(z)[0] for z in (za, zb, zc, zy))
+                dis[role][-1]["weight_distance_bc"] = float(np.abs(wb - wc).mean())
+                dis[role][-1]["weight_distance_ay"] = float(np.abs(wa - wy).mean())
             rows.append(
                 [
                     frames[a].drawing(x),
@@ -415,7 +483,8 @@ def evaluate(
         for role, m in models.items():
             g = geo(m, ta, maps_t[ta])
             c1, c2 = codes[role][(kind, 0)], codes[role][(kind, 1)]
-            seq = torch.cat([m.draw(g, (1 - t) * c1 + t * c2, maps_t[ta]) for t in ts])
+            # [z | w] codes interpolate whole: the selection weights with z
+            seq = torch.cat([m.draw(g, (1 - t) * c1 + t * c2, maps_t[ta], bands(ta)) for t in ts])
             interp[role][kind] = M.interpolation_metrics(seq, cfg, vgg)
             rows.append([tests[kind][0]] + [s[0].numpy() for s in seq] + [tests[kind][1]])
             row_labels.append(f"{KIND_TITLES[kind].split(' (')[0]} ({role})")
@@ -435,12 +504,10 @@ def evaluate(
             g_b = geo(m, tb, maps_t[tb])
             tgt = _t(targets_b[kind])
             c_src = codes[role][(kind, 0)]
-            c_tgt = embed(m, tgt, maps_t[tb], g_b, pyramid=True, steps=opts.steps).code
-            drawn = []
-            for k, t in enumerate(times):
-                w = k / (len(times) - 1)
-                g = geo(m, t, maps_t[t])
-                drawn.append(_np(m.draw(g, (1 - w) * c_src + w * c_tgt, maps_t[t])))
+            c_tgt = embed(
+                m, tgt, maps_t[tb], g_b, pyramid=True, steps=opts.steps, bands=bands(tb)
+            ).code
+            drawn = draw_across(m, c_src, c_tgt, times, maps_t, geo, bands)
             seq_drawings[(role, kind)] = drawn
             rows.append([tests[kind][0]] + drawn + [targets_b[kind]])
             row_labels.append(f"{KIND_TITLES[kind].split(' (')[0]} ({role})")
@@ -512,8 +579,12 @@ def evaluate(
         for role, m in models.items():
             ref = _t(npr_seq[0])
             # the unseen spec at frame a is the first NPR test drawing: reuse its pyramid code
-            code = m.project(ref, maps_t[ta]) if spec in NPR_LABELS else codes[role][("npr", 0)]
-            drawn = [_np(m.draw(geo(m, t, maps_t[t]), code, maps_t[t])) for t in times]
+            code = (
+                m.project(ref, maps_t[ta], bands(ta))
+                if spec in NPR_LABELS
+                else codes[role][("npr", 0)]
+            )
+            drawn = [_np(m.draw(geo(m, t, maps_t[t]), code, maps_t[t], bands(t))) for t in times]
             per = M.frame_flickers(drawn, motions)
             fidelity = M.reconstruction_errors(
                 torch.from_numpy(np.stack(drawn))[:, None],
@@ -566,20 +637,22 @@ def evaluate(
     )
     gseries: dict = {}
     for role, m in models.items():
-        z = m.project(_t(frames[ta].drawing(label)), maps_t[ta])
+        z = m.project(_t(frames[ta].drawing(label)), maps_t[ta], bands(ta))
         held = []
         for t in times:
-            p = m.draw(geo(m, t, maps_t[t]), z, maps_t[t])
+            p = m.draw(geo(m, t, maps_t[t]), z, maps_t[t], bands(t))
             held.append(M.reconstruction_errors(p, _t(frames[t].drawing(label)), cfg, vgg))
         seen = []
         seen_t = []
         if tr_idx:
+            # training frames: stored drawings and maps; with line selection the bands of the
+            # same frame from the stage (the consistency check compares the two NPR passes)
             got0 = dataset.read(tr_idx[0], [label])
-            z_tr = m.project(_t(got0[label]), _t(got0["maps"]))
+            z_tr = m.project(_t(got0[label]), _t(got0["maps"]), bands(dataset.frames[tr_idx[0]][1]))
             for i in tr_idx:
                 got = dataset.read(i, [label])
                 mp = _t(got["maps"])
-                p = m.draw(m.geometry(mp), z_tr, mp)
+                p = m.draw(m.geometry(mp), z_tr, mp, bands(dataset.frames[i][1]))
                 seen.append(M.reconstruction_errors(p, _t(got[label]), cfg, vgg))
                 seen_t.append(dataset.frames[i][1])
         gen[role] = {
@@ -609,6 +682,26 @@ def evaluate(
     write_bytes(out / "report.md", _markdown(results, roles))
     say(f"report written to {out / 'report.md'} in {results['seconds']:.0f} s")
     return results
+
+
+def _selection_entry(weights: np.ndarray, truth: str, frame_bands: np.ndarray) -> dict:
+    """The fitted line selection of a test drawing beside the NPR style it was made from
+    (``truth``: the unseen spec, or the training label that was edited / jittered), compared on
+    the bands that have lines at that frame."""
+    from linestyle.selection import BANDS, preset_weights
+
+    w = np.asarray(weights, np.float32)
+    true = preset_weights(truth)
+    present = (np.asarray(frame_bands) >= 0.5).reshape(len(BANDS), -1).any(axis=1)
+    agree = ((w >= 0.5) == (true >= 0.5)) & present
+    return {
+        "weights": [float(v) for v in w],
+        "selected": [b for b, v in zip(BANDS, w) if v >= 0.5],
+        "style": truth,
+        "style_bands": [b for b, v, p in zip(BANDS, true, present) if v >= 0.5 and p],
+        "bands_with_lines": int(present.sum()),
+        "bands_agreeing": int(agree.sum()),
+    }
 
 
 def _consistency(shot: EvalShot, dataset, shot_name: str) -> dict | None:
@@ -650,6 +743,12 @@ def _jsonable(v):
 # --------------------------------------------------------------------------------------------------
 
 
+def _selection_text(table: dict | None) -> str:
+    if not table:
+        return "no"
+    return f"yes (13 bands, tolerance {table['tolerance_px']:g} px)"
+
+
 def _markdown(r: dict, roles: list[str]) -> str:
     L: list[str] = []
     add = L.append
@@ -667,7 +766,7 @@ def _markdown(r: dict, roles: list[str]) -> str:
     )
     add(
         _table(
-            ["role", "checkpoint", "config", "step", "code space", "geometry"],
+            ["role", "checkpoint", "config", "step", "code space", "geometry", "line selection"],
             [
                 [
                     role,
@@ -676,11 +775,24 @@ def _markdown(r: dict, roles: list[str]) -> str:
                     str(m["step"]),
                     m["space"],
                     "yes" if m["geometry"] else "no (vanilla)",
+                    _selection_text(m.get("line_selection")),
                 ]
                 for role, m in models.items()
             ],
         )
     )
+    selecting = [role for role in roles if models[role].get("line_selection")]
+    if selecting:
+        add(
+            "\n**Line selection** (`--line-selection`, issue 22) for "
+            + ", ".join(f"`{role}`" for role in selecting)
+            + ": codes are `[z | w]`; w (13 NPR band weights) is fitted on the keyframe's bands "
+            "at its frame, z is embedded against what the selected bands do not draw, and every "
+            "drawing below — embedding, disentanglement, interpolation, flicker, generalisation — "
+            "is max(G(g_t; z), max_b w_b · band_b(t)) with frame t's own bands; interpolated codes "
+            "interpolate w with z. A model without geometry (the vanilla baseline) is evaluated "
+            "without it. Code distances in section 2 are of z alone.\n"
+        )
     v = r["vgg"]
     add(
         "\nPerceptual terms use VGG16 "
@@ -750,6 +862,43 @@ def _markdown(r: dict, roles: list[str]) -> str:
         "drawings L1 alone is close to it, so read L1 with P and the figure.)"
     )
     add("")
+    for role in selecting:
+        add(
+            f"\n**Line selection of the test drawings ({role})** — bands fitted (w ≥ 0.5) vs the "
+            "bands of the NPR style the drawing was made from (for edits and freehand-like: the "
+            "training label before editing), on the bands that have lines at this frame; "
+            "*G alone*: the error of the same pyramid code drawn without its selected lines.\n"
+        )
+        srows = []
+        for kind in KINDS:
+            for i, x in enumerate(r["embedding"][role][kind]):
+                sel = x["selection"]
+                srows.append(
+                    [
+                        f"{KIND_TITLES[kind]} {i + 1}",
+                        f"`{sel['style']}`",
+                        " ".join(sel["selected"]) or "none",
+                        " ".join(sel["style_bands"]) or "none",
+                        f"{sel['bands_agreeing']} / {sel['bands_with_lines']}",
+                        pair([x], "pyramid"),
+                        pair([x], "pyramid_without_selection"),
+                    ]
+                )
+        add(
+            _table(
+                [
+                    "drawing",
+                    "made from",
+                    "bands selected",
+                    "bands of that style",
+                    "agree",
+                    "L1 / P",
+                    "L1 / P, G alone",
+                ],
+                srows,
+            )
+        )
+        add("")
     for role in roles:
         add(f"![embedding {role}]({r['figures'][f'embedding_{role}']})\n")
     add(f"![L-BFGS curves]({r['figures']['embedding_curves']})\n")
