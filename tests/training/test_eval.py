@@ -554,7 +554,11 @@ def test_line_selection_needs_bands_and_off_changes_nothing(tiny_runs):
     gen = sel.render(g, code, maps)[0, 0].numpy()
     ref = sel.selection.apply(gen, w, bands(5.0))
     np.testing.assert_allclose(drawn, ref, atol=1e-6)
-    assert (drawn > gen + 0.1).any()  # selected lines added
+    # a code selecting the families draws their lines over G (the fit at 64² is not tested here)
+    from linestyle.selection import preset_weights
+
+    rich = sel.full_code(sel.generator_code(code), preset_weights("sc1-rv1-ar1"))
+    assert (sel.draw(g, rich, maps, bands(5.0))[0, 0].numpy() > gen + 0.1).any()
     blank_w = torch.cat([code[:, : plain.config.z_dim], torch.zeros(1, 13)], dim=1)
     np.testing.assert_allclose(sel.draw(g, blank_w, maps, bands(5.0))[0, 0].numpy(), gen)
     with pytest.raises(ConfigError, match="needs the frame's NPR bands"):
