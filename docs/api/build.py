@@ -22,6 +22,7 @@ MODULES = [
     "linestyle.model",
     "linestyle.bundle",
     "linestyle.embed",
+    "linestyle.selection",
     "linestyle.keyframes",
     "linestyle.render",
     "linestyle.manifest",
