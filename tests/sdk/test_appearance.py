@@ -402,3 +402,75 @@ def test_dashes_on_a_closed_line_move_with_it():
         previous = centres
     moved = np.concatenate(moved[len(centres) :])  # frame 1 takes up the keyframe's phase
     assert np.quantile(moved, 0.95) <= 1.5
+
+
+def test_a_keyframe_drawn_without_wobble_adds_none():
+    # A plain 4-px keyframe's K-NN offsets are tracing noise (≈ 0.4 px RMS between two traced
+    # rasters): they are left out, so later lines lie on their generic lines (which is what
+    # kept a 1-px keyframe's Spot frames at 1.69× the model's flicker); a jaggy keyframe's
+    # wobble stays.
+    from linestyle.strokes.translation import translate
+
+    plain = learn_appearance(rasterise([Stroke(p, 4.0) for p in shapes(0)], SIZE), generic(0))
+    jaggy = learn_appearance(
+        rasterise(translate(vectorise(generic(0)), target="jaggy"), SIZE), generic(0)
+    )
+    assert plain.wobble_gain == 0.0 and jaggy.wobble_gain >= 0.8
+
+    def deviation(app):
+        styler = AppearanceStyler({0.0: app}, SIZE)
+        for t in (0, 3, 6):
+            out = styler.style(float(t), vectorise(generic(t)))
+        lines = styler.last_input
+        d = np.linalg.norm(_centred(out)[..., :2] - _centred(lines)[..., :2], axis=-1).mean(1)
+        return float(np.median(d[np.array([s.length for s in lines]) >= 20]))
+
+    assert deviation(plain) <= 0.15
+    assert deviation(jaggy) >= 0.5
+
+
+def test_traced_lines_follow_the_drawing_below_a_pixel():
+    # A 1-px line moving down 0.1 px per frame: the trace of the raster alone sits on the pixel
+    # grid (moves in ½-px steps); centred on the ink it follows the line.
+    from linestyle.strokes.appearance import generated_strokes
+
+    x = np.linspace(20.0, 236.0, 100)
+    errors, raw = [], []
+    for k in range(10):
+        y = 100.2 + 0.1 * k + 6 * np.sin(x / 40.0)
+        drawing = rasterise([Stroke(np.column_stack([x, y]), 1.0)], SIZE)
+        for strokes, into in ((generated_strokes(drawing), errors), (vectorise(drawing), raw)):
+            s = max(strokes, key=lambda s: s.length)
+            inner = (s.points[:, 0] > 30) & (s.points[:, 0] < 226)
+            want = np.interp(s.points[inner, 0], x, y)
+            into.append(np.abs(s.points[inner, 1] - want).mean())
+    assert np.mean(errors) <= 0.1 < np.mean(raw)
+
+
+def test_dashes_stay_on_the_surface_when_stroke_identity_breaks():
+    # The vectoriser splits lines at other places from frame to frame (on a turntable about
+    # half of the strokes get a new track): a new track must take up the dashes where the last
+    # frame had them (moved with the surface), not start the pattern afresh from its new start.
+    from linestyle.strokes.coherence import warp_points
+
+    frames = [_rotating(t) for t in range(7)]
+    key = rasterise(sum((dash_stroke(Stroke(p, 2.0), 8, 5) for p in shapes(0)), []), SIZE)
+    app = learn_appearance(key, frames[0])
+    assert app.dashed
+    styler = AppearanceStyler({0.0: app}, SIZE)
+    forward = _rotation_field(1.5)
+    rng = np.random.default_rng(0)
+    previous, moved = None, []
+    for t, f in enumerate(frames):
+        strokes = []
+        for s in vectorise(f):  # each line cut in two at a new place every frame
+            k = int(rng.integers(len(s.points) // 4, 3 * len(s.points) // 4 + 1))
+            strokes += [s.replace(points=s.points[: k + 1], thickness=s.thickness[: k + 1])]
+            strokes += [s.replace(points=s.points[k:], thickness=s.thickness[k:])]
+        out = styler.style(float(t), strokes, None if t == 0 else forward)
+        mids = np.array([s.points[len(s.points) // 2] for s in out if s.length >= 4])
+        if previous is not None and t >= 2:  # frame 1 takes up the keyframe's phase
+            d = np.linalg.norm(warp_points(previous, forward)[:, None] - mids[None], axis=-1)
+            moved.append(d.min(axis=1))
+        previous = mids
+    assert np.quantile(np.concatenate(moved), 0.9) <= 1.5

@@ -91,6 +91,11 @@ AMPLIFICATIONS = ("none", "rotate", "rotate+mirror", "rotate+mirror+reverse")
 ROTATIONS = 24  # amplification angles (every 15°): a keyframe has few lines, shots rotate freely
 REGISTRATION_SIGMA = 10.0  # px: offsets slower than this (Gaussian σ along the line) are not style
 RASTER_DIRECTION = (np.sqrt(0.5), np.sqrt(0.5))  # left-to-right, top-to-bottom
+# px RMS: the offset between two centrelines traced from independently pixel-quantised rasters
+# (√2 × 1/√12 px) — the jitter a keyframe shows with no wobble at all. Vector keyframes (pen,
+# SVG) have one quantised side: 1/√12.
+WOBBLE_NOISE_RASTER = float(np.sqrt(2.0 / 12.0))
+WOBBLE_NOISE_VECTOR = float(np.sqrt(1.0 / 12.0))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -152,12 +157,75 @@ def line_ink(drawing: np.ndarray) -> np.ndarray:
     return out
 
 
-def generated_strokes(drawing: np.ndarray) -> list[Stroke]:
-    """The strokes of a generated drawing (:func:`line_ink`, cut at ½); [] for an empty one."""
+CENTRE_SHIFT = 0.75  # px: the most the sub-pixel centring moves a traced point (vectorise's bound)
+
+
+def centre_on_ink(strokes: list[Stroke], ink: np.ndarray, iterations: int = 1) -> list[Stroke]:
+    """Strokes moved, along their normals, onto the centroid of the ink across them.
+
+    A traced centreline sits on the skeleton's pixel grid (smoothed by at most ¾ px): as a line
+    of the model's drawing moves by a fraction of a pixel from frame to frame, its trace stays
+    and then jumps a pixel — what a crisp 1-px line redrawn from it shows as flicker. The
+    ink-weighted mean offset across the line (within its half width + 1.5 px, at most
+    ``CENTRE_SHIFT``, smoothed along the line) follows the drawing's own sub-pixel position."""
+    from scipy import ndimage
+
+    from .vectorise import _smooth_all
+
+    live = [i for i, s in enumerate(strokes) if len(s.points) >= 3]
+    if not live:
+        return list(strokes)
+    out = list(strokes)
+    pts = [strokes[i].points.astype(np.float64) for i in live]
+    counts = np.array([len(p) for p in pts])
+    reach = np.concatenate([0.5 * strokes[i].thickness + 1.5 for i in live])
+    # 17 samples across each point's own reach (every ⅛ of it): uniform per point, so the
+    # spacing cancels in the centroid
+    across = np.linspace(-1.0, 1.0, 17)
+    closed = [bool(np.all(np.abs(p[0] - p[-1]) <= 1e-6)) for p in pts]
+    first = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    last = first + counts - 1
+    for _ in range(iterations):
+        allp = np.concatenate(pts)
+        tan = np.empty_like(allp)  # np.gradient of each stroke, all at once
+        tan[1:-1] = 0.5 * (allp[2:] - allp[:-2])
+        tan[first] = allp[first + 1] - allp[first]
+        tan[last] = allp[last] - allp[last - 1]
+        tan /= np.maximum(np.linalg.norm(tan, axis=1, keepdims=True), 1e-12)
+        nrm = np.column_stack([-tan[:, 1], tan[:, 0]])
+        offs = reach[:, None] * across[None, :]
+        xs = allp[:, None, 0] + offs * nrm[:, None, 0]
+        ys = allp[:, None, 1] + offs * nrm[:, None, 1]
+        v = ndimage.map_coordinates(ink, [ys - 0.5, xs - 0.5], order=1, mode="constant")
+        mass = v.sum(axis=1)
+        c = np.where(mass > 1e-3, (v * offs).sum(axis=1) / np.maximum(mass, 1e-9), 0.0)
+        c = np.clip(c, -CENTRE_SHIFT, CENTRE_SHIFT)
+        parts = np.split(c, np.cumsum(counts)[:-1])
+        parts = _smooth_all([q[:, None] for q in parts], 1.5, closed)
+        c = np.concatenate([q[:, 0] for q in parts])
+        allp = allp + c[:, None] * nrm
+        pts = np.split(allp, np.cumsum(counts)[:-1])
+        for p, z in zip(pts, closed):
+            if z:
+                p[-1] = p[0]
+    # never more than CENTRE_SHIFT from the trace in all
+    for i, p in zip(live, pts):
+        d = p - strokes[i].points
+        n = np.linalg.norm(d, axis=1, keepdims=True)
+        p = strokes[i].points + d * np.minimum(1.0, CENTRE_SHIFT / np.maximum(n, 1e-12))
+        out[i] = strokes[i].replace(points=p)
+    return out
+
+
+def generated_strokes(drawing: np.ndarray, centre: bool = False) -> list[Stroke]:
+    """The strokes of a generated drawing (:func:`line_ink`, cut at ½; with ``centre``,
+    :func:`centre_on_ink` — what every rendered frame gets); [] for an empty one."""
     from .vectorise import vectorise
 
     try:
-        return vectorise(line_ink(drawing), threshold=0.5)
+        ink = line_ink(drawing)
+        strokes = vectorise(ink, threshold=0.5)
+        return centre_on_ink(strokes, ink) if centre else strokes
     except DrawingError:
         if np.asarray(drawing).ndim != 2:
             raise
@@ -289,6 +357,19 @@ class Appearance:
     @property
     def dashed(self) -> bool:
         return self.dash_on > 0 and self.dash_off > 0
+
+    @property
+    def wobble_gain(self) -> float:
+        """How much of the K-NN's shape offset (wobble) is the artist's, not tracing noise.
+
+        The measured ``jitter`` j of a keyframe drawn with no wobble at all is the noise n of
+        pairing two traced centrelines (``WOBBLE_NOISE_*``; 0.28–0.42 px on Spot's width,
+        taper and dash keyframes). Its K-NN offsets are that noise, and they wobble every later
+        line differently in every frame (the flicker of a 1-px keyframe: 1.69× the model's).
+        The offset is therefore kept whole from j ≥ 1.25 n, dropped at j ≤ n, and scaled
+        linearly between (a jaggy keyframe: 0.5–1.1 px)."""
+        n = WOBBLE_NOISE_VECTOR if self.direction_known else WOBBLE_NOISE_RASTER
+        return float(np.clip((float(self.jitter) - n) / (0.25 * n), 0.0, 1.0))
 
     def summary(self) -> str:
         """One line for the user: width, taper, dashes, wobble, ink, unpaired ink %."""
@@ -863,6 +944,42 @@ def _carried_phase(state: dict, stroke: Stroke, phase0: float, period: float, mo
     return phase
 
 
+DASH_STEP = 0.25  # px: phase resolution of the dash registration
+
+
+def _registered_phase(stroke: Stroke, on: float, period: float, carried: float, register) -> float:
+    """The dash phase that puts this frame's dashes where the last frame's were, moved with the
+    surface.
+
+    Stroke identity breaks where the vectoriser splits or merges lines differently from frame to
+    frame (on a turntable about half of the strokes), and a new track would start its pattern
+    afresh from wherever its start now is: the dashes jump. Here the last frame's dashes and
+    lines, warped by the motion vectors, are sampled along this stroke (every ½ px): where a
+    last-frame line lies under it, each sample was ink or gap; the phase (every ``DASH_STEP``
+    px) whose pattern agrees with most of them wins, the carried phase on ties. A stroke with
+    under two periods under last frame's lines keeps the carried phase."""
+    lines, dashes, width = register
+    pts = stroke.points
+    if len(pts) < 2:
+        return carried
+    from .coherence import _samples
+
+    q, _, u = _samples([stroke], 0.5)
+    arc = u * stroke.length
+    d_line, _ = lines.query(q, distance_upper_bound=1.5)
+    covered = np.isfinite(d_line)
+    if covered.sum() * 0.5 < 2.0 * period:
+        return carried
+    d_dash, _ = dashes.query(q[covered], distance_upper_bound=0.5 * width + 0.75)
+    was_on = np.isfinite(d_dash)
+    phases = np.arange(0.0, period, DASH_STEP)
+    pattern = np.mod(arc[covered][None, :] + phases[:, None], period) < on
+    agree = (pattern == was_on[None, :]).mean(axis=1)
+    gap = np.abs(np.mod(phases - carried + 0.5 * period, period) - 0.5 * period)
+    best = np.flatnonzero(agree >= agree.max() - 1e-9)
+    return float(phases[best[np.argmin(gap[best])]])
+
+
 class AppearanceStyler:
     """Redraw every frame's strokes in the appearance of the keyframes around it.
 
@@ -915,6 +1032,7 @@ class AppearanceStyler:
             r.translator = app.translator()
             self._restylers.append(r)
         self._shadow: list[dict] = [{} for _ in items]
+        self._last_dashes = None  # (lines, dashes) of the last frame: dash phase registration
         self.darkness = 1.0
 
     def weights(self, t: float) -> np.ndarray:
@@ -944,6 +1062,18 @@ class AppearanceStyler:
             for s in strokes
         ]
         out = r._translate(local, mine)
+        gain = app.wobble_gain
+        if gain < 1.0:
+            # The wobble that is tracing noise is left out: positions = input + gain × offset
+            # (the width profile stays the K-NN's).
+            groups: dict[int, list[int]] = {}
+            for i, (a, b) in enumerate(zip(local, out)):
+                if len(a.points) >= 2 and len(b.points) >= 2:
+                    groups.setdefault(len(b.points), []).append(i)
+            for n, idx in groups.items():  # resampled together, per output point count
+                xy = resample([local[i] for i in idx], n)[..., :2]
+                for i, a in zip(idx, xy):
+                    out[i] = out[i].replace(points=a + gain * (out[i].points - a))
         # Cheap batched check first; only strokes over the bound are corrected point by point.
         live = [i for i, (a, b) in enumerate(zip(local, out)) if a.length > 0 and b.length > 0]
         if live:
@@ -1030,7 +1160,10 @@ class AppearanceStyler:
             np.clip(sum(w[j] * self.appearances[j].darkness for j in active), 0.05, 1.0)
         )
         start, end = np.clip(start, 0, 1.5), np.clip(end, 0, 1.5)
+        dashed = on > 0.5 and off > 0.5
+        register = self._dash_register(motion) if dashed and not self.boil else None
         out: list[Stroke] = []
+        solid: list[Stroke] = []
         for i, (src, track) in enumerate(zip(tracked, tracks)):
             if len(active) == 1:
                 s = per[active[0]][i]
@@ -1039,17 +1172,40 @@ class AppearanceStyler:
                 xyw = sum(w[j] * _resample_to(per[j][i], n) for j in active)
                 s = Stroke(xyw[:, :2], np.maximum(xyw[:, 2], 0.05), id=src.id, family=src.family)
             s = apply_envelope(s, start, end)
-            if on > 0.5 and off > 0.5:
+            if dashed:
                 phase = _carried_phase(track.state, s, float(phase0), on + off, motion)
+                if register is not None:
+                    phase = _registered_phase(s, on, on + off, phase, register)
+                    track.state["dash_phase"] = phase
                 out.extend(dash_stroke(s, on, off, phase))
+                solid.append(s)
             else:
                 out.append(s)
+        if dashed and not self.boil:
+            self._last_dashes = (solid, [d for d in out])
         return out
+
+    def _dash_register(self, motion):
+        """The last frame's dashes and lines moved into this frame (k-d trees of samples every
+        ½ px), or None on a segment's first frame."""
+        if self._last_dashes is None:
+            return None
+        from scipy.spatial import cKDTree
+
+        from .coherence import _samples, warp_points
+
+        lines, dashes = self._last_dashes
+        if not lines or not dashes:
+            return None
+        lp, _, _ = _samples(lines, 0.5)
+        dp, _, _ = _samples(dashes, 0.5)
+        width = float(np.median(np.concatenate([d.thickness for d in dashes])))
+        return cKDTree(warp_points(lp, motion)), cKDTree(warp_points(dp, motion)), width
 
     # -- the Restyler interface (what RenderStrokes drives) -------------------------------------
     def drawing(self, drawing: np.ndarray, motion=None, t: float | None = None) -> list[Stroke]:
         """Vectorise one generated frame and restyle it at time ``t`` (an empty frame → [])."""
-        strokes = generated_strokes(drawing)
+        strokes = generated_strokes(drawing, centre=True)
         return self.style(self.times[0] if t is None else float(t), strokes, motion)
 
     def restart(self, segment: int = 0) -> None:
@@ -1063,6 +1219,7 @@ class AppearanceStyler:
 
             self.tracker = StrokeTracker(boil=self.boil)
         self._shadow = [{} for _ in self.appearances]
+        self._last_dashes = None
 
 
 def appearances_of(keyframes) -> dict[float, Appearance]:
