@@ -439,7 +439,10 @@ def test_traced_lines_follow_the_drawing_below_a_pixel():
     for k in range(10):
         y = 100.2 + 0.1 * k + 6 * np.sin(x / 40.0)
         drawing = rasterise([Stroke(np.column_stack([x, y]), 1.0)], SIZE)
-        for strokes, into in ((generated_strokes(drawing), errors), (vectorise(drawing), raw)):
+        for strokes, into in (
+            (generated_strokes(drawing, centre=True), errors),
+            (vectorise(drawing), raw),
+        ):
             s = max(strokes, key=lambda s: s.length)
             inner = (s.points[:, 0] > 30) & (s.points[:, 0] < 226)
             want = np.interp(s.points[inner, 0], x, y)
