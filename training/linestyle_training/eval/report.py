@@ -746,7 +746,8 @@ def _jsonable(v):
 def _selection_text(table: dict | None) -> str:
     if not table:
         return "no"
-    return f"yes (13 bands, tolerance {table['tolerance_px']:g} px)"
+    contours = "NPR contours drawn too" if table.get("draw_contours") else "G draws the contours"
+    return f"yes (13 bands, tolerance {table['tolerance_px']:g} px; {contours})"
 
 
 def _markdown(r: dict, roles: list[str]) -> str:
@@ -1052,6 +1053,13 @@ def _markdown(r: dict, roles: list[str]) -> str:
             else " **These held-out frames were in the training set**: train on a "
             "part of the shot (`linestyle-train dataset --frames A:B`) to "
             "measure unseen frames."
+        )
+        + (
+            " **The run trained on no frame of this shot**: the 'training' columns are its "
+            "other frames (spread over the shot), unseen too — this compares two sets of unseen "
+            "frames, not unseen with trained ones."
+            if r.get("trained_frames") == 0
+            else ""
         )
         + "\n"
     )
