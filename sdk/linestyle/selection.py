@@ -289,9 +289,9 @@ class Selection:
         raw = np.where(counts > 0, hits / np.maximum(counts, 1), 0.0)
         w = self._ramp(raw)
         # Interior bands: judge each on the pixels no other drawn line explains (contours and the
-        # other selected bands, within 2 tolerances), so a ridge that runs along an apparent ridge
+        # other selected bands, within explain_px), so a ridge that runs along an apparent ridge
         # is not taken for it; two rounds settle mutual overlaps.
-        near = np.stack([_dilate(line[b], 2 * self.tolerance) for b in range(self.size)])
+        near = np.stack([_dilate(line[b], self.explain_px) for b in range(self.size)])
         for _ in range(2):
             new = w.copy()
             evidence = np.zeros(self.size, bool)
@@ -340,6 +340,13 @@ class Selection:
     def groups(self, weights) -> tuple[str, ...]:
         """The NPR layer groups these weights draw (:func:`groups_for`)."""
         return groups_for(self.drawn(weights), self.contours != "off")
+
+    @property
+    def explain_px(self) -> float:
+        """A band pixel this close to another selected line is explained by it (1.25 tolerances:
+        2.5 px at 256²; measured: 4 px took a ridge running 3 px beside an apparent ridge for it,
+        and a family missed on the frame it was drawn on was missing on every frame)."""
+        return 1.25 * self.tolerance
 
     @property
     def fill_px(self) -> float:

@@ -274,3 +274,19 @@ def test_contours_fill_where_g_draws_none_and_are_not_doubled():
     assert (Selection(offset=4, contours="on").apply(g, w, b)[8, 8:88] == 1.0).all()
     np.testing.assert_array_equal(Selection(offset=4, contours="off").apply(g, w, b), g)
     assert groups_for(w, contours=True) == ("contours",) and groups_for(w) == ()
+
+
+def test_a_family_drawn_3_px_beside_another_is_not_explained_away():
+    """A ridge 3 px beside an apparent ridge, both drawn: both are selected (the hero of the
+    line-set style test lost its ridges at a 4-px explain-away radius)."""
+    shape = (96, 96)
+    b = np.zeros((13,) + shape, np.float32)
+    b[0] = _line(shape, 8, 8, 8, 88)
+    b[5] = _line(shape, 20, 40, 80, 40)  # rv0
+    b[9] = _line(shape, 20, 43, 80, 43)  # ar0, 3 px to the right
+    sel = Selection(offset=4)
+    both = np.max(b[[0, 5, 9]], axis=0)
+    w = sel.fit(both, b)
+    assert w[5] == 1.0 and w[9] == 1.0
+    w = sel.fit(np.max(b[[0, 9]], axis=0), b)  # the apparent ridge alone
+    assert w[9] == 1.0 and w[5] == 0.0
