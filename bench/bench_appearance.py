@@ -147,15 +147,15 @@ def run_shot(name, stage_path, model, t0, size, figures, embed_steps, only=()):
             t1, c1 = time.perf_counter(), time.process_time()
             gen[t] = model.generate(g[t], z, maps[t].data, **bands[t])
             tg, cg = time.perf_counter() - t1, time.process_time() - c1
-            tm = time.perf_counter()
+            tm, cm = time.perf_counter(), time.process_time()
             mv = motion(prev, t) if prev is not None else None  # stroke identity needs them
             t2, c2 = time.perf_counter(), time.process_time()
-            tm = t2 - tm
+            tm, cm = t2 - tm, c2 - cm
             st = styler.drawing(gen[t], mv, t)
             out[t] = rasterise(st, size, styler.darkness)
             t3, c3 = time.perf_counter(), time.process_time()
             out_strokes[t], inputs[t] = st, styler.last_input
-            cost.append((tg, t3 - t2, cg, c3 - c2, tm))
+            cost.append((tg, t3 - t2, cg, c3 - c2, tm, cm))
             prev = t
         row = {
             "learned": app.summary(),
@@ -203,6 +203,7 @@ def run_shot(name, stage_path, model, t0, size, figures, embed_steps, only=()):
         row["generate_ms_median"] = round(1e3 * float(np.median(c[:, 0])), 1)
         row["style_ms_median_256"] = round(1e3 * float(np.median(c[:, 1])), 1)
         row["motion_ms_median"] = round(1e3 * float(np.median(c[1:, 4])), 1)
+        row["motion_cpu_ms_median"] = round(1e3 * float(np.median(c[1:, 5])), 1)
         row["generate_cpu_ms_median"] = round(1e3 * float(np.median(c[:, 2])), 1)
         row["style_cpu_ms_median_256"] = round(1e3 * float(np.median(c[:, 3])), 1)
         big = [
@@ -290,9 +291,13 @@ def acceptance(rows: dict) -> list[str]:
     bigw = np.median([r["raster_ms_median_1080p"] for r in rows.values()])
     gen = np.median([r["generate_ms_median"] for r in rows.values()])
     mot = np.median([r["motion_ms_median"] for r in rows.values()])
+    mot_cpu = np.median([r.get("motion_cpu_ms_median", np.nan) for r in rows.values()])
+    # A shared machine's wall times are several times the CPU times: both verdicts are printed
+    # (on a quiet machine one thread's wall time is about its CPU time).
     lines.append(
         f"cost per frame: vectorise + restyle + raster at 256² {cpu:.0f} ms CPU / {wall:.0f} ms "
-        f"wall, + motion vectors {mot:.0f} ms wall (≤ 100 in all) {verdict(wall + mot <= 100)}; "
+        f"wall, + motion vectors {mot_cpu:.0f} ms CPU / {mot:.0f} ms wall (≤ 100 in all): CPU "
+        f"{verdict(cpu + mot_cpu <= 100)}, wall {verdict(wall + mot <= 100)}; "
         f"raster 1920×1080 {big:.0f} ms CPU / {bigw:.0f} ms wall (≤ 300) {verdict(bigw <= 300)};"
         f" generation {gen:.0f} ms wall (peer)"
     )

@@ -158,6 +158,7 @@ def line_ink(drawing: np.ndarray) -> np.ndarray:
 
 
 CENTRE_SHIFT = 0.75  # px: the most the sub-pixel centring moves a traced point (vectorise's bound)
+CENTRE_SMOOTH = 1.5  # px: Gaussian σ along the line of the centring offsets
 
 
 def centre_on_ink(strokes: list[Stroke], ink: np.ndarray, iterations: int = 1) -> list[Stroke]:
@@ -201,7 +202,7 @@ def centre_on_ink(strokes: list[Stroke], ink: np.ndarray, iterations: int = 1) -
         c = np.where(mass > 1e-3, (v * offs).sum(axis=1) / np.maximum(mass, 1e-9), 0.0)
         c = np.clip(c, -CENTRE_SHIFT, CENTRE_SHIFT)
         parts = np.split(c, np.cumsum(counts)[:-1])
-        parts = _smooth_all([q[:, None] for q in parts], 1.5, closed)
+        parts = _smooth_all([q[:, None] for q in parts], CENTRE_SMOOTH, closed)
         c = np.concatenate([q[:, 0] for q in parts])
         allp = allp + c[:, None] * nrm
         pts = np.split(allp, np.cumsum(counts)[:-1])
