@@ -382,6 +382,8 @@ class _SetGeometry:
         self.assignment = assignment
         self.maker = MapMaker(seq, size, renderer=renderer)
         self._frames: dict[float, tuple] = {}
+        #: the maps' face-id images, so the NPR pass of line selection does not render them again
+        self.face_ids: dict[float, np.ndarray] = {}
 
     def get(self, t: float):
         """``(maps (6, H, W), labels (H, W), order)`` of frame ``t``: the scene's maps, the pixels'
@@ -399,6 +401,7 @@ class _SetGeometry:
             labels = labels.reshape(vbuf.face_id.shape)
             order = _depth_order_compact(seen, vbuf.depths, len(self.assignment.keys))
             hit = self._frames[t] = (maps.data, labels, order)
+            self.face_ids[t] = vbuf.face_id
         return hit
 
     @classmethod
@@ -640,13 +643,23 @@ def render_line_sets(
             codes = {k: per_set[k].codes_at(chunk) for k in sets.keys}
             z = np.stack([codes[sets.keys[i]][j] for j, i in pairs])
             out = generate_sets(model, per_frame, pairs, generator_codes(model, z), stats)
+            # the families any set draws, so each frame's NPR pass runs once for all its sets
+            groups = (
+                model.selection.groups(model.selection_weights(z))
+                if getattr(model, "selection", None) is not None
+                else ()
+            )
             for p, ((j, i), d) in enumerate(zip(pairs, out, strict=True)):
                 if getattr(model, "needs_bands", lambda c: False)(z[p]):
                     # the set's selected NPR lines, on its own pixels (issue 22 line selection)
-                    groups = model.selection.groups(model.selection_weights(z[p]))
-                    bands = mask_bands(frame_bands(seq, chunk[j], work, renderer, groups),
-                                       per_frame[j][1] == i)  # fmt: skip
+                    t1 = _time.perf_counter()
+                    bands = frame_bands(seq, chunk[j], work, renderer, groups,
+                                        buffer=geo.face_ids.get(chunk[j]))  # fmt: skip
+                    bands = mask_bands(bands, per_frame[j][1] == i)
                     d = add_selected(model, d[None], z[p][None], bands[None])[0]
+                    stats.extra["selection_s"] = stats.extra.get("selection_s", 0.0) + (
+                        _time.perf_counter() - t1
+                    )
                 layers[(j, i)] = clip_layer(d, per_frame[j][1], i)
         h, w = size[1], size[0]
         for j, t in enumerate(chunk):

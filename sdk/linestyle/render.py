@@ -65,6 +65,7 @@ class GeometryCache:
         self.renderer = renderer
         self.maker = MapMaker(seq, self.size, renderer=renderer)
         self._maps: dict[float, np.ndarray] = {}
+        self._face_ids: dict[float, np.ndarray] = {}
         self._g: dict[float, np.ndarray] = {}
 
     @classmethod
@@ -78,7 +79,10 @@ class GeometryCache:
 
     def maps(self, t: float) -> np.ndarray:
         if t not in self._maps:
-            self._maps[t] = self.maker.maps(t).data
+            m = self.maker.maps(t)
+            self._maps[t] = m.data
+            if getattr(m, "visibility", None) is not None:  # reused by the line-selection pass
+                self._face_ids[t] = m.visibility.face_id
         return self._maps[t]
 
     def geometry(self, times: SequenceABC[float], stats: RenderStats | None = None) -> np.ndarray:
@@ -117,7 +121,12 @@ class GeometryCache:
         if codes is not None and getattr(self.model, "selection", None) is not None:
             groups = self.model.selection.groups(self.model.selection_weights(codes))
         t0 = _time.perf_counter()
-        out = np.stack([frame_bands(self.seq, t, self.size, self.renderer, groups) for t in times])
+        out = np.stack(
+            [
+                frame_bands(self.seq, t, self.size, self.renderer, groups, self._face_ids.get(t))
+                for t in times
+            ]
+        )
         if stats is not None:
             stats.extra["selection_s"] = stats.extra.get("selection_s", 0.0) + (
                 _time.perf_counter() - t0

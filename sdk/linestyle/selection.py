@@ -93,11 +93,12 @@ def groups_for(weights, contours: bool = False) -> tuple[str, ...]:
 
 
 def frame_bands(
-    seq, t: float, size: tuple[int, int], renderer: str = "auto", groups=None
+    seq, t: float, size: tuple[int, int], renderer: str = "auto", groups=None, buffer=None
 ) -> np.ndarray:
     """The (13, H, W) bands of frame ``t`` at ``size`` (``(width, height)``), kept in ``seq.cache``;
     ``groups`` (default all, see :func:`groups_for`) limits the NPR pass to those families (the
-    other bands are blank)."""
+    other bands are blank). ``buffer``: the frame's face-id image at ``size`` when the caller has
+    it (the maps' visibility buffer), so it is not rendered again."""
     from collections import OrderedDict
 
     from . import npr
@@ -113,7 +114,9 @@ def frame_bands(
         return hit[1]
     if hit is not None:
         want |= hit[0]
-    out = bands_from_layers(npr.layers(seq, t, tuple(size), renderer=renderer, groups=want))
+    out = bands_from_layers(
+        npr.layers(seq, t, tuple(size), renderer=renderer, groups=want, buffer=buffer)
+    )
     lru[key] = (frozenset(want), out)
     while len(lru) > _KEEP:
         lru.popitem(last=False)
@@ -417,5 +420,9 @@ def generator_codes(model, codes: np.ndarray) -> np.ndarray:
 
 def mask_bands(bands: np.ndarray, region: np.ndarray, reach: float = 2.0) -> np.ndarray:
     """Bands kept only within ``reach`` px of ``region`` (a line set's pixels)."""
-    near = _dilate(np.asarray(region, bool), reach)
+    from scipy import ndimage
+
+    # a square dilation (Chebyshev reach): cheaper than a distance transform, per set and frame
+    r = max(1, int(np.ceil(reach)))
+    near = ndimage.maximum_filter(np.asarray(region, np.uint8), size=2 * r + 1) > 0
     return (np.asarray(bands, np.float32) * near).astype(np.float32)
