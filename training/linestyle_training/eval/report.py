@@ -746,7 +746,12 @@ def _jsonable(v):
 def _selection_text(table: dict | None) -> str:
     if not table:
         return "no"
-    contours = "NPR contours drawn too" if table.get("draw_contours") else "G draws the contours"
+    mode = table.get("contours") or ("on" if table.get("draw_contours") else "off")
+    contours = {
+        "fill": "NPR contours only where G drew none",
+        "on": "NPR contours drawn too",
+        "off": "G draws the contours",
+    }.get(mode, mode)
     return f"yes (13 bands, tolerance {table['tolerance_px']:g} px; {contours})"
 
 
@@ -790,8 +795,9 @@ def _markdown(r: dict, roles: list[str]) -> str:
             + ": codes are `[z | w]`; w (13 NPR band weights) is fitted on the keyframe's bands "
             "at its frame, z is embedded against what the selected bands do not draw, and every "
             "drawing below — embedding, disentanglement, interpolation, flicker, generalisation — "
-            "is max(G(g_t; z), max_b w_b · band_b(t)) with frame t's own bands; interpolated codes "
-            "interpolate w with z. A model without geometry (the vanilla baseline) is evaluated "
+            "is max(G(g_t; z), max_b w_b · band_b(t)) with frame t's own bands (the contours' "
+            "band as the models table says, `Selection.apply`); interpolated codes interpolate w "
+            "with z. A model without geometry (the vanilla baseline) is evaluated "
             "without it. Code distances in section 2 are of z alone.\n"
         )
     v = r["vgg"]
