@@ -397,6 +397,15 @@ def _tangents(polylines: list[np.ndarray], near: float, far: float) -> np.ndarra
     return out
 
 
+@functools.lru_cache(maxsize=64)
+def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``np.triu_indices(n, 1)`` (read-only, cached: every junction asks for a small n)."""
+    iu, ju = np.triu_indices(n, 1)
+    iu.setflags(write=False)
+    ju.setflags(write=False)
+    return iu, ju
+
+
 def _centres(pixels: np.ndarray) -> np.ndarray:
     """(row, col) → (x, y) pixel-centre coordinates."""
     return np.column_stack([pixels[:, 1] + 0.5, pixels[:, 0] + 0.5]).astype(np.float64)
@@ -551,9 +560,16 @@ def vectorise(
     )
     half_width = _half_widths(ink, mask, skel, jpix)
     edt = half_width  # junction radii below use the same estimate
-    branches = [_centres(p) for p in graph.branches]
-    radius = [half_width[p[:, 0], p[:, 1]] for p in graph.branches]
+    # Every branch's pixel centres and radii at once (split back per branch: views).
+    if graph.branches:
+        pixels = np.concatenate(graph.branches)
+        cut = np.cumsum([len(p) for p in graph.branches])[:-1]
+        branches = np.split(_centres(pixels), cut)
+        radius = np.split(half_width[pixels[:, 0], pixels[:, 1]], cut)
+    else:
+        branches, radius = [], []
     ends = graph.ends.copy()
+    ends_of = ends.tolist()  # [[start junction, end junction], ...] as Python ints (−1: free)
     closed = graph.closed
     n_junctions = len(graph.junctions)
     jxy = graph.junctions[:, ::-1] + 0.5 if n_junctions else np.zeros((0, 2))
@@ -577,13 +593,12 @@ def vectorise(
     pruned: dict[int, list[np.ndarray]] = {}  # junction → free ends of its removed spurs
     joint = jxy.copy()  # where strokes passing a junction go through it
     # Spur pruning (two passes: removing a spur can expose no new one of the same junction).
+    one_free = (ends[:, 0] >= 0) != (ends[:, 1] >= 0)
     for _ in range(2):
         val = valence()
         removed = False
-        for k in np.flatnonzero(alive):
-            e0, e1 = ends[k]
-            if (e0 >= 0) == (e1 >= 0) or closed[k]:
-                continue
+        for k in np.flatnonzero(alive & one_free & ~closed).tolist():  # branches with one free end
+            e0, e1 = ends_of[k]
             j = e0 if e0 >= 0 else e1
             if val[j] < 3:
                 continue
@@ -601,11 +616,11 @@ def vectorise(
     link: dict[tuple[int, int], tuple[int, int]] = {}
     cos_max = np.cos(np.radians(max_turn))
     by_junction: dict[int, list[tuple[int, int]]] = {}
-    for k in np.flatnonzero(alive):
+    for k in np.flatnonzero(alive).tolist():
         for side in (0, 1):
-            j = ends[k, side]
+            j = ends_of[k][side]
             if j >= 0:
-                by_junction.setdefault(int(j), []).append((int(k), side))
+                by_junction.setdefault(j, []).append((k, side))
     paired = [(j, members) for j, members in by_junction.items() if len(members) >= 2]
     # Every branch's tangent leaving its junction, in one batch. Only a branch's first pixels
     # are read: consecutive pixels are ≥ 1 px apart, so ``reach`` of them span more than the
@@ -621,9 +636,9 @@ def vectorise(
     for (j, members), d0 in zip(paired, first_leg[:-1]):
         dirs = all_dirs[d0 : d0 + len(members)]
         straight = -(dirs @ dirs.T)  # 1 = straight through the junction
-        iu, ju = np.triu_indices(len(members), 1)
+        iu, ju = _pairs(len(members))
         score = straight[iu, ju]
-        used = np.zeros(len(members), bool)
+        used = [False] * len(members)
         # Two branches left (after pruning) meet at a corner, not a junction: always joined.
         # A spur pruned there that points out of the corner is its tip (thinning pulls a sharp
         # corner's skeleton inwards and leaves the tip as a spur): the stroke goes through it.
@@ -639,10 +654,11 @@ def vectorise(
                 best = int(np.argmax(along))
                 if along[best] > 0.5:
                     joint[j] = tips[best]
-        for p in np.argsort(-score, kind="stable"):
-            if score[p] < limit:
+        iu_, ju_, score_ = iu.tolist(), ju.tolist(), score.tolist()
+        for p in np.argsort(-score, kind="stable").tolist():
+            if score_[p] < limit:
                 break
-            u, v = iu[p], ju[p]
+            u, v = iu_[p], ju_[p]
             if used[u] or used[v]:
                 continue
             used[u] = used[v] = True
@@ -668,15 +684,15 @@ def vectorise(
             cur, fwd = nk, nside == 0
 
     # Open walks start at branch ends with no link.
-    for k in np.flatnonzero(alive):
+    for k in np.flatnonzero(alive).tolist():
         if visited[k]:
             continue
         for side in (0, 1):
-            if (int(k), side) not in link:
-                walks.append(walk(int(k), side == 0))
+            if (k, side) not in link:
+                walks.append(walk(k, side == 0))
                 break
-    for k in np.flatnonzero(alive & ~visited):  # what remains is closed through junctions
-        walks.append(walk(int(k), True))
+    for k in np.flatnonzero(alive & ~visited).tolist():  # what remains: closed through junctions
+        walks.append(walk(k, True))
 
     strokes: list[Stroke] = []
     chains: list[tuple[np.ndarray, bool]] = []
@@ -686,14 +702,14 @@ def vectorise(
             pts, rad = branches[k], radius[k]
             if not fwd:
                 pts, rad = pts[::-1], rad[::-1]
-            j_in = ends[k, 0 if fwd else 1]
+            j_in = ends_of[k][0 if fwd else 1]
             if j_in >= 0:
                 pts_parts.append(joint[j_in][None])
                 rad_parts.append(jr[j_in : j_in + 1])
             pts_parts.append(pts)
             rad_parts.append(rad)
         k_last, fwd_last = seq[-1]
-        j_out = ends[k_last, 1 if fwd_last else 0]
+        j_out = ends_of[k_last][1 if fwd_last else 0]
         if j_out >= 0 and not through_loop:
             pts_parts.append(joint[j_out][None])
             rad_parts.append(jr[j_out : j_out + 1])
