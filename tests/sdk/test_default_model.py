@@ -18,8 +18,13 @@ def test_default_model_ships_loads_and_draws():
     assert model.size == (256, 256) and model.has_gradient and len(model.presets) >= 68
     seq = ls.open_stage(ROOT / "examples" / "shots" / "spot_turntable.usdc")
     maps = ls.geometry_maps(seq, 0, size=model.size)
+    from linestyle.selection import bands_for
+
     drawing = model.generate(
-        model.encode_geometry(maps), model.presets[model.default_preset], maps.data
+        model.encode_geometry(maps),
+        model.presets[model.default_preset],
+        maps.data,
+        **bands_for(model, seq, 0, model.size),  # line selection (#22): the frame's NPR lines
     )
     ink = drawing > 0.5
     assert 0.001 < ink.mean() < 0.2  # lines, not a blank page nor a black one
