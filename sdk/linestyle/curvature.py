@@ -513,7 +513,26 @@ def of_frame(frame, cache: dict | None = None, **options) -> Curvature:
     """
     rigid = getattr(frame, "rigid", None)
     if rigid is None:
-        return estimate(frame.vertices, frame.faces, **options)
+        # a deformed frame: kept for the last few frames, since the geometry maps and the line
+        # selection's NPR pass (linestyle.selection) both need it for the same frame
+        time = getattr(frame, "time", None)
+        if cache is None or time is None:
+            return estimate(frame.vertices, frame.faces, **options)
+        from collections import OrderedDict
+
+        recent = cache.setdefault((CACHE_NAME, "deformed"), OrderedDict())
+        fkey = (float(time), getattr(frame, "topology_key", None), len(frame.vertices),
+                tuple(sorted(options.items())))  # fmt: skip
+        hit = recent.get(fkey)
+        if (
+            hit is None
+            or hit[0] is not frame.vertices
+            and not np.array_equal(hit[0], frame.vertices)
+        ):
+            hit = recent[fkey] = (frame.vertices, estimate(frame.vertices, frame.faces, **options))
+            while len(recent) > 16:
+                recent.popitem(last=False)
+        return hit[1]
     key = (CACHE_NAME, rigid.key, tuple(sorted(options.items())))
     rest = cache.get(key) if cache is not None else None
     if rest is None:

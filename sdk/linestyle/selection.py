@@ -353,7 +353,8 @@ class Selection:
 
     @property
     def fill_px(self) -> float:
-        """``contours="fill"``: an NPR contour pixel is drawn only this far from G's ink ≥ 0.5."""
+        """``contours="fill"``: an NPR contour pixel is drawn only farther than this from G's ink
+        ≥ 0.5 (Chebyshev distance: 1.5 px is the 3×3 neighbourhood)."""
         return max(1.0, 0.75 * self.tolerance)
 
     def apply(self, drawing: np.ndarray, weights: np.ndarray, bands: np.ndarray) -> np.ndarray:
@@ -376,17 +377,22 @@ class Selection:
                 f"line-selection bands have shape {b.shape}; expected "
                 f"{(d.shape[0], self.size) + d.shape[1:]}"
             )
-        lines = np.max(w[:, 1:, None, None] * b[:, 1:], axis=1)
+        lines = np.zeros_like(d)
+        for k in range(1, self.size):  # only the bands some frame draws (no (B, 13, H, W) temp)
+            if np.any(w[:, k] > 0):
+                np.maximum(lines, w[:, k, None, None] * b[:, k], out=lines)
         if self.contours != "off":
             contour = w[:, 0, None, None] * b[:, 0]
             if self.contours == "fill":
                 from scipy import ndimage
 
+                # G's ink within fill_px (Chebyshev: the 3×3 neighbourhood at 1.5 px)
+                size = 2 * int(np.floor(self.fill_px)) + 1
                 for i in range(len(d)):
                     if w[i, 0] > 0 and (d[i] >= 0.5).any():
-                        far = ndimage.distance_transform_edt(d[i] < 0.5) > self.fill_px
-                        contour[i] *= far
-            lines = np.maximum(lines, contour)
+                        near = ndimage.maximum_filter((d[i] >= 0.5).view(np.uint8), size=size)
+                        contour[i] *= near == 0
+            np.maximum(lines, contour, out=lines)
         out = np.maximum(d, lines)
         return out[0] if single else out
 
