@@ -55,7 +55,7 @@ FAMILIES = ("sc", "rv", "ar")
 #: the 13 bands, in code order: "contours", then sc0..sc3, rv0..rv3, ar0..ar3
 BANDS: tuple[str, ...] = ("contours",) + tuple(f"{p}{lev}" for p in FAMILIES for lev in range(4))
 _CACHE = "selection-bands"
-_KEEP = 48
+_KEEP_BYTES = 256 * 2**20
 
 
 def bands_from_layers(layers: Mapping[str, np.ndarray]) -> np.ndarray:
@@ -97,7 +97,7 @@ def frame_bands(
 ) -> np.ndarray:
     """The (13, H, W) bands of frame ``t`` at ``size`` (``(width, height)``), kept in ``seq.cache``;
     ``groups`` (default all, see :func:`groups_for`) limits the NPR pass to those families (the
-    other bands are blank). ``buffer``: the frame's face-id image at ``size`` when the caller has
+    other bands are blank; ink in steps of 1/255). ``buffer``: the frame's face-id image at ``size`` when the caller has
     it (the maps' visibility buffer), so it is not rendered again."""
     from collections import OrderedDict
 
@@ -106,21 +106,24 @@ def frame_bands(
     want = set(GROUPS if groups is None else groups)
     key = (float(t), tuple(int(s) for s in size), renderer)
     store = getattr(seq, "cache", None)
-    # a bounded store (13 float planes a frame add up over a long shot): the last 48 frames
+    # kept as 8-bit ink (the NPR's anti-aliasing in steps of 1/255) in a store bounded by bytes,
+    # so a studio or add-on session keeps every frame of a shot warm across keyframe edits (a
+    # 48-frame cap thrashed on a 48-frame shot plus its keyframe's frame)
     lru = store.setdefault(_CACHE, OrderedDict()) if store is not None else OrderedDict()
     hit = lru.get(key)
     if hit is not None and want <= hit[0]:
         lru.move_to_end(key)
-        return hit[1]
+        return hit[1].astype(np.float32) / np.float32(255.0)
     if hit is not None:
         want |= hit[0]
     out = bands_from_layers(
         npr.layers(seq, t, tuple(size), renderer=renderer, groups=want, buffer=buffer)
     )
-    lru[key] = (frozenset(want), out)
-    while len(lru) > _KEEP:
+    q = np.round(np.clip(out, 0.0, 1.0) * 255.0).astype(np.uint8)
+    lru[key] = (frozenset(want), q)
+    while len(lru) > 1 and sum(v[1].nbytes for v in lru.values()) > _KEEP_BYTES:
         lru.popitem(last=False)
-    return out
+    return q.astype(np.float32) / np.float32(255.0)
 
 
 def preset_weights(name: str) -> np.ndarray:
