@@ -26,7 +26,7 @@ import numpy as np
 
 from .bundle import GRAPH_FILES, Bundle, open_bundle
 from .errors import BundleError
-from .selection import Selection, preset_weights
+from .selection import Selection, add_selected, preset_weights
 
 __all__ = ["load_model", "Model", "PCA", "DEFAULT_MODEL_DIR"]
 
@@ -413,11 +413,9 @@ class Model:
                     f"these style codes select NPR line families (the model {self.path} has line "
                     "selection): pass bands=linestyle.selection.frame_bands(seq, t, model.size)"
                 )
-            w = self.selection_weights(z)
-            w = np.broadcast_to(w.reshape(-1, self.selection.size), (len(img), self.selection.size))
             b = np.asarray(bands, np.float32)
             b = np.broadcast_to(b if b.ndim == 4 else b[None], (len(img),) + b.shape[-3:])
-            img = self.selection.apply(img, w, b)
+            img = add_selected(self, img, z, b)
         return img[0] if single else img
 
     # ---- keyframe embedding (supplementary §2) --------------------------------------------------
